@@ -1,0 +1,92 @@
+"""Lockstep (SPEC §5.4): a stage computes for tick t once every input due at t has arrived.
+
+The sim publishes ``NS/clock`` at every control tick with the tick's time and which sensors it
+sampled (``scan``, ``image``). A stage declares when it fires (``when``: the tick's trigger, say
+"an image was sampled") and what it needs (each input's stamp due at that tick, or ``None``).
+Because stamps propagate from the sensor sample, "vf for tick t has arrived" is "a vf stamped
+>= t has arrived", and the stage's output for t depends only on the inputs up to t: two runs of a
+scenario compute the same commands, whatever the processes' timing.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Callable, Mapping
+
+from common.messages import Clock
+
+log = logging.getLogger(__name__)
+
+Due = Callable[[Clock], int | None]
+"""The stamp (ns) an input must have reached at this tick, or None when it is not needed."""
+
+
+def every_tick(clock: Clock) -> int | None:
+    return clock.ns
+
+
+def on_scan(clock: Clock) -> int | None:
+    return clock.ns if clock.scan else None
+
+
+def on_image(clock: Clock) -> int | None:
+    return clock.ns if clock.image else None
+
+
+def on_scan_or_image(clock: Clock) -> int | None:
+    return clock.ns if clock.scan or clock.image else None
+
+
+def previous_tick(clock: Clock) -> int | None:
+    """For inputs published once per tick after the tick's command (the mixer's mode)."""
+    return clock.ns - clock.period_ns if clock.tick > 0 else None
+
+
+class TickGate:
+    """Holds the ticks at which a stage must fire until their inputs are all in.
+
+    ``clock()`` and ``arrived()`` return the ticks that became ready, oldest first. A gate never
+    holds more than ``max_pending`` ticks: when an input stops coming (its stage died), the oldest
+    ticks are given up, counted in ``skipped``, so the gate cannot grow without bound.
+    """
+
+    def __init__(self, when: Due, needs: Mapping[str, Due], max_pending: int = 1000) -> None:
+        self._when = when
+        self._needs = dict(needs)
+        self._pending: deque[Clock] = deque()
+        self._seen: dict[str, int] = {}
+        self._max_pending = max_pending
+        self.skipped = 0
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        return tuple(self._needs)
+
+    def clock(self, clock: Clock) -> list[Clock]:
+        if self._when(clock) is not None:
+            self._pending.append(clock)
+            if len(self._pending) > self._max_pending:
+                self._pending.popleft()
+                self.skipped += 1
+                if self.skipped == 1:
+                    log.warning("lockstep: an input stopped arriving; giving up old ticks")
+        return self._ready()
+
+    def arrived(self, topic: str, stamp_ns: int) -> list[Clock]:
+        if stamp_ns > self._seen.get(topic, -1):
+            self._seen[topic] = stamp_ns
+        return self._ready()
+
+    def _complete(self, clock: Clock) -> bool:
+        for topic, due in self._needs.items():
+            stamp = due(clock)
+            if stamp is not None and self._seen.get(topic, -1) < stamp:
+                return False
+        return True
+
+    def _ready(self) -> list[Clock]:
+        ready = []
+        while self._pending and self._complete(self._pending[0]):
+            ready.append(self._pending.popleft())
+        return ready

@@ -1,0 +1,467 @@
+"""The node runtime every service uses: a Zenoh session from command-line flags, typed publish
+and subscribe, lockstep or realtime triggering, liveliness, and a clean shutdown.
+
+Threading: Zenoh delivers samples on its own threads. A node decodes there (cheap), then queues
+the handler call for its one dispatch thread, so a service's state is touched by one thread only
+and needs no locks. A payload that does not decode is dropped, counted and logged once per burst.
+
+A service is ``build(node, params, args)``: it declares handlers with :meth:`Node.on`, outputs
+with :meth:`Node.publisher` and its computation with :meth:`Node.trigger`; :func:`run_service`
+parses the flags, loads the parameters and spins until SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import logging
+import os
+import queue
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import zenoh
+
+from common import params as params_mod
+from common.lockstep import Due, TickGate, every_tick
+from common.messages import Clock, Message, MessageError
+from common.topics import (
+    DEFAULT_NAMESPACE,
+    TOPICS,
+    Topic,
+    check_namespace,
+    info_key,
+    liveliness_key,
+)
+
+log = logging.getLogger(__name__)
+
+P = TypeVar("P")
+CLOCK_MODES = ("realtime", "lockstep")
+DROP_BURST_GAP_S = 1.0  # drops closer together than this are one burst, logged once
+
+
+# --- connection flags, in the manner of zenoh-python's examples/common ------------------------
+
+
+def add_connection_args(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("zenoh")
+    group.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
+    group.add_argument(
+        "--connect",
+        "-e",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)",
+    )
+    group.add_argument(
+        "--listen",
+        "-l",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to listen on (repeatable)",
+    )
+    group.add_argument("--config", "-c", type=Path, metavar="FILE", help="Zenoh JSON5 config")
+    group.add_argument(
+        "--cfg",
+        action="append",
+        default=[],
+        metavar="KEY:VALUE",
+        help="a Zenoh config entry as JSON5, e.g. 'transport/link/tx/lease:2000'",
+    )
+    group.add_argument(
+        "--multicast-scouting",
+        action="store_true",
+        help="enable multicast scouting (off by default: explicit endpoints)",
+    )
+
+
+def zenoh_config(args: argparse.Namespace) -> zenoh.Config:
+    conf = zenoh.Config.from_file(str(args.config)) if args.config else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(args.mode))
+    if args.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(args.connect))
+    if args.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(args.listen))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(args.multicast_scouting)))
+    for entry in args.cfg:
+        key, sep, value = entry.partition(":")
+        if not sep:
+            raise ValueError(f"--cfg {entry!r}: expected KEY:VALUE")
+        conf.insert_json5(key, value)
+    return conf
+
+
+def client_args(endpoint: str, **extra: Any) -> argparse.Namespace:
+    """Flags for a client of the router at ``endpoint`` (used by tools and tests)."""
+    return argparse.Namespace(
+        mode="client",
+        connect=[endpoint],
+        listen=[],
+        config=None,
+        cfg=[],
+        multicast_scouting=False,
+        **extra,
+    )
+
+
+# --- drops ------------------------------------------------------------------------------------
+
+
+class DropCounter:
+    """Counts malformed payloads per key; logs the first of each burst and the burst's size."""
+
+    def __init__(self, node_name: str) -> None:
+        self._node = node_name
+        self.counts: dict[str, int] = {}
+        self._burst: dict[str, tuple[float, int]] = {}  # key -> (last drop time, drops in burst)
+
+    def drop(self, key: str, error: Exception) -> None:
+        self.counts[key] = self.counts.get(key, 0) + 1
+        now = time.monotonic()
+        last, in_burst = self._burst.get(key, (-1e9, 0))
+        if now - last > DROP_BURST_GAP_S:
+            if in_burst > 1:
+                log.warning(
+                    "%s: %d more malformed payloads were dropped on %s",
+                    self._node,
+                    in_burst - 1,
+                    key,
+                )
+            log.warning("%s: dropped a malformed payload on %s: %s", self._node, key, error)
+            in_burst = 0
+        self._burst[key] = (now, in_burst + 1)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+# --- publishers and the node ------------------------------------------------------------------
+
+
+class Publisher:
+    """Publishes messages of one topic; ``put`` encodes them."""
+
+    def __init__(self, node: Node, topic: Topic, pub: zenoh.Publisher) -> None:
+        self.topic = topic
+        self._pub = pub
+        self._node = node
+
+    def put(self, msg: Message) -> None:
+        if not isinstance(msg, self.topic.type):
+            raise TypeError(f"{self.topic.name}: expected {self.topic.type.__name__}")
+        self._pub.put(msg.encode())
+
+
+@dataclass(order=True)
+class _Timer:
+    due: float
+    period: float = field(compare=False)
+    fn: Callable[[], None] = field(compare=False)
+
+
+class Node:
+    """One service's presence on the network: its handlers, outputs, clock and liveliness."""
+
+    def __init__(
+        self,
+        name: str,
+        session: zenoh.Session,
+        namespace: str = DEFAULT_NAMESPACE,
+        clock_mode: str = "realtime",
+        info: Mapping[str, Any] | None = None,
+    ) -> None:
+        if clock_mode not in CLOCK_MODES:
+            raise ValueError(f"clock mode {clock_mode!r}: expected one of {CLOCK_MODES}")
+        self.name = name
+        self.session = session
+        self.namespace = check_namespace(namespace)
+        self.clock_mode = clock_mode
+        self.drops = DropCounter(name)
+        self.now_ns = 0  # sim time of the latest NS/clock
+        self.tick_ns = 0  # the tick a trigger computes for: lockstep's tick, else now_ns
+        self.clock: Clock | None = None
+        self._info = dict(info or {})
+        self._events: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        self._handlers: dict[str, list[Callable[[Any], None]]] = {}
+        self._latest: dict[str, Message] = {}
+        self._latest_lock = threading.Lock()
+        self._gates: list[tuple[TickGate, Callable[[], None]]] = []
+        self._timers: list[_Timer] = []
+        self._declared: list[Any] = []
+        self._publishes: list[str] = []
+        self._token: zenoh.LivelinessToken | None = None
+        self.on("clock", self._on_clock)
+
+    @property
+    def lockstep(self) -> bool:
+        return self.clock_mode == "lockstep"
+
+    def key(self, topic: str) -> str:
+        return TOPICS[topic].key(self.namespace)
+
+    # declarations
+
+    def publisher(self, topic: str, *, drop_when_congested: bool = False) -> Publisher:
+        """An output. Publishers block rather than drop under congestion (lockstep and commands
+        must not lose messages) unless ``drop_when_congested`` (realtime images)."""
+        spec = TOPICS[topic]
+        congestion = (
+            zenoh.CongestionControl.DROP if drop_when_congested else zenoh.CongestionControl.BLOCK
+        )
+        pub = self.session.declare_publisher(
+            spec.key(self.namespace), congestion_control=congestion, express=True
+        )
+        self._declared.append(pub)
+        self._publishes.append(spec.key(self.namespace))
+        return Publisher(self, spec, pub)
+
+    def on(self, topic: str, handler: Callable[[Any], None], *, latest: bool = False) -> None:
+        """Call ``handler(msg)`` on the dispatch thread for each valid message of ``topic``.
+        With ``latest``, messages not yet handled are replaced by newer ones (realtime images);
+        in lockstep nothing is replaced."""
+        first = topic not in self._handlers
+        self._handlers.setdefault(topic, []).append(handler)
+        if first:
+            self._subscribe(TOPICS[topic], latest and not self.lockstep)
+
+    def trigger(
+        self,
+        fn: Callable[[], None],
+        *,
+        topics: Sequence[str] = (),
+        period_s: float | None = None,
+        when: Due = every_tick,
+        needs: Mapping[str, Due] | None = None,
+    ) -> None:
+        """Run ``fn`` when a stage computes.
+
+        Realtime: after the handlers of each message of ``topics``, and every ``period_s`` of
+        wall time. Lockstep: once per tick at which ``when`` is due, after every input of
+        ``needs`` due at that tick has arrived (see :mod:`common.lockstep`).
+        """
+        if self.lockstep:
+            gate = TickGate(when, needs or {})
+            self._gates.append((gate, fn))
+            for topic in gate.inputs:
+                if topic not in self._handlers:
+                    self.on(topic, lambda _msg: None)
+            return
+        for topic in topics:
+            self.on(topic, lambda _msg: fn())
+        if period_s is not None:
+            heapq.heappush(self._timers, _Timer(time.monotonic() + period_s, period_s, fn))
+
+    # receiving
+
+    def _subscribe(self, spec: Topic, latest: bool) -> None:
+        key = spec.key(self.namespace)
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                msg = spec.decode(sample.payload.to_bytes())
+            except MessageError as exc:
+                error = exc  # the except clause unbinds ``exc`` before the event runs
+                self._events.put(lambda: self.drops.drop(key, error))
+                return
+            if not latest:
+                self._events.put(lambda: self._dispatch(spec.name, msg))
+                return
+            with self._latest_lock:
+                pending = spec.name in self._latest
+                self._latest[spec.name] = msg
+            if not pending:
+                self._events.put(lambda: self._dispatch_latest(spec.name))
+
+        self._declared.append(self.session.declare_subscriber(key, on_sample))
+
+    def _dispatch_latest(self, topic: str) -> None:
+        with self._latest_lock:
+            msg = self._latest.pop(topic)
+        self._dispatch(topic, msg)
+
+    def _dispatch(self, topic: str, msg: Any) -> None:
+        for handler in self._handlers[topic]:
+            handler(msg)
+        if not self._gates or topic == "clock":
+            return
+        stamp = _stamp_ns(msg)
+        for gate, fn in self._gates:
+            if topic in gate.inputs:
+                for tick in gate.arrived(topic, stamp):
+                    self._fire(tick, fn)
+
+    def _on_clock(self, clock: Clock) -> None:
+        self.clock = clock
+        self.now_ns = clock.ns
+        if not self.lockstep:
+            self.tick_ns = clock.ns
+        for gate, fn in self._gates:
+            for tick in gate.clock(clock):
+                self._fire(tick, fn)
+
+    def _fire(self, tick: Clock, fn: Callable[[], None]) -> None:
+        self.tick_ns = tick.ns
+        fn()
+
+    # life
+
+    def info(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "namespace": self.namespace,
+            "clock": self.clock_mode,
+            "subscribes": sorted(TOPICS[t].key(self.namespace) for t in self._handlers),
+            "publishes": sorted(self._publishes),
+            "dropped": dict(self.drops.counts),
+            **self._info,
+        }
+
+    def _reply_info(self, query: zenoh.Query) -> None:
+        query.reply(info_key(self.namespace, self.name), json.dumps(self.info()))
+
+    def announce(self) -> None:
+        """Declare the info queryable and the liveliness token: the node is ready."""
+        if self._token is None:
+            self._declared.append(
+                self.session.declare_queryable(
+                    info_key(self.namespace, self.name), self._reply_info
+                )
+            )
+            self._token = self.session.liveliness().declare_token(
+                liveliness_key(self.namespace, self.name)
+            )
+
+    def spin(self, stop: threading.Event) -> None:
+        """Dispatch handlers and timers until ``stop`` is set."""
+        self.announce()
+        while not stop.is_set():
+            timeout = 0.1
+            if self._timers:
+                timeout = min(timeout, max(0.0, self._timers[0].due - time.monotonic()))
+            try:
+                event = self._events.get(timeout=timeout)
+            except queue.Empty:
+                event = None
+            if event is not None:
+                event()
+            self._run_due_timers()
+
+    def _run_due_timers(self) -> None:
+        now = time.monotonic()
+        while self._timers and self._timers[0].due <= now:
+            timer = heapq.heappop(self._timers)
+            timer.fn()
+            # Keep the phase; after a long stall, skip the missed periods instead of bursting.
+            timer.due = max(timer.due + timer.period, now)
+            heapq.heappush(self._timers, timer)
+
+    def close(self) -> None:
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        for entity in reversed(self._declared):
+            entity.undeclare()
+        self._declared.clear()
+
+
+def _stamp_ns(msg: Any) -> int:
+    header = getattr(msg, "header", None)
+    return header.stamp.ns if header is not None else -1
+
+
+# --- running a service ------------------------------------------------------------------------
+
+
+def service_parser(name: str, description: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"reactive-nav service {name}", description=description)
+    parser.add_argument("--namespace", "-n", default=DEFAULT_NAMESPACE)
+    parser.add_argument("--clock", choices=CLOCK_MODES, default="realtime")
+    parser.add_argument("--profile", choices=params_mod.PROFILES, default="default")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a parameter (repeatable)",
+    )
+    parser.add_argument("--log-level", default="INFO")
+    add_connection_args(parser)
+    return parser
+
+
+def install_stop_handlers() -> threading.Event:
+    """An event set on SIGINT or SIGTERM."""
+    stop = threading.Event()
+
+    def handle(signum: int, _frame: Any) -> None:
+        log.info("received %s, stopping", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handle)
+    signal.signal(signal.SIGTERM, handle)
+    return stop
+
+
+def configure_logging(level: str, name: str) -> None:
+    logging.basicConfig(
+        level=level.upper(),
+        stream=sys.stderr,
+        format=f"%(asctime)s {name}[%(process)d] %(levelname)s %(message)s",
+    )
+
+
+def run_service(
+    name: str,
+    description: str,
+    params_cls: type[P],
+    params_file: Path,
+    build: Callable[[Node, P, argparse.Namespace], None],
+    argv: Iterable[str] | None = None,
+    add_args: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> int:
+    """Parse the flags, load the parameters, open the session, wire the service, spin."""
+    parser = service_parser(name, description)
+    if add_args is not None:
+        add_args(parser)
+    args = parser.parse_args(None if argv is None else list(argv))
+    configure_logging(args.log_level, name)
+    try:
+        check_namespace(args.namespace)
+        params = params_mod.load(params_cls, params_file, args.overrides, args.profile)
+    except (params_mod.ParamError, ValueError) as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    stop = install_stop_handlers()
+    with zenoh.open(zenoh_config(args)) as session:
+        node = Node(
+            name,
+            session,
+            args.namespace,
+            args.clock,
+            info={"profile": args.profile, "params": params_mod.as_dict(params)},
+        )
+        try:
+            build(node, params, args)
+        except (params_mod.ParamError, ValueError, FileNotFoundError) as exc:
+            print(f"{name}: {exc}", file=sys.stderr)
+            node.close()
+            return 2
+        log.info("%s ready on %s (%s clock)", name, args.namespace, args.clock)
+        node.spin(stop)
+        node.close()
+    return 0

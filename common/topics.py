@@ -1,0 +1,107 @@
+"""Every key of the system, defined once: its name under the namespace, its message type and
+the constraints its payload must meet (SPEC §2).
+
+Keys mirror the ROS topics, ``NS/scan_raw`` for ``/scan_raw``: exactly what
+zenoh-bridge-ros2dds publishes with its namespace set to ``NS``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+from common.messages import (
+    Clock,
+    Float32MultiArray,
+    Image,
+    Int32,
+    JointState,
+    JointTrajectory,
+    LaserScan,
+    Marker,
+    Message,
+    MixStatus,
+    PointCloud,
+    SimTruth,
+    TagDetection,
+    Twist,
+)
+
+DEFAULT_NAMESPACE = "tiago"
+_NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One key: ``suffix`` under the namespace, its type and the decode constraints."""
+
+    name: str
+    suffix: str
+    type: type[Message]
+    constraints: dict[str, Any] = field(default_factory=dict)
+
+    def key(self, namespace: str) -> str:
+        return f"{namespace}/{self.suffix}"
+
+    def decode(self, payload: bytes) -> Message:
+        return self.type.decode(payload, **self.constraints)
+
+
+def _topics(*topics: Topic) -> dict[str, Topic]:
+    return {t.name: t for t in topics}
+
+
+TOPICS: dict[str, Topic] = _topics(
+    # sim
+    Topic("scan", "scan_raw", LaserScan),
+    Topic("image", "xtion/rgb/image_raw", Image),
+    Topic("joint_states", "joint_states", JointState),
+    Topic("clock", "clock", Clock),
+    Topic("truth", "sim/truth", SimTruth),
+    Topic("cmd_vel", "mobile_base_controller/cmd_vel", Twist),
+    Topic("head_command", "head_controller/command", JointTrajectory),
+    # detector
+    Topic("vf", "ibvs/vf", Float32MultiArray, {"length": 8}),
+    Topic("tag", "ibvs/tag", TagDetection),
+    # laser_processing
+    Topic("spiral_center", "spiral/center", Float32MultiArray, {"length": 2}),
+    Topic("nb_obst", "spiral/nbObst", Int32),
+    Topic("viz_obstacle", "viz/obstacle", PointCloud),
+    Topic("viz_oc", "viz/oc", Marker),
+    Topic("viz_ob", "viz/ob", Marker),
+    Topic("viz_op", "viz/op", Marker),
+    Topic("viz_os", "viz/os", Marker),
+    # controllers
+    Topic("spiral_cmd", "spiral/cmd", Float32MultiArray, {"length": 3, "finite": True}),
+    # IBVS sends NaN when it has no valid features: the mixer must not act on it.
+    Topic("ibvs_cmd", "ibvs/cmd", Float32MultiArray, {"length": 3}),
+    Topic("mix_mode", "mix/mode", Int32),
+    Topic("mix_status", "mix/status", MixStatus),
+)
+
+
+def check_namespace(namespace: str) -> str:
+    if not _NAMESPACE.match(namespace):
+        raise ValueError(
+            f"namespace {namespace!r}: expected path segments of letters, digits, '_' or '-'"
+        )
+    return namespace
+
+
+def topic_for_key(key: str, namespace: str) -> Topic:
+    """The topic whose key under ``namespace`` is ``key``; KeyError names what was asked."""
+    for topic in TOPICS.values():
+        if topic.key(namespace) == key:
+            return topic
+    raise KeyError(f"no topic has key {key!r} in namespace {namespace!r}")
+
+
+def liveliness_key(namespace: str, service: str) -> str:
+    """The liveliness token a running service holds, so others see that it is alive."""
+    return f"{namespace}/alive/{service}"
+
+
+def info_key(namespace: str, service: str) -> str:
+    """The queryable where a service answers what it subscribes, publishes and dropped."""
+    return f"{namespace}/node/{service}/info"

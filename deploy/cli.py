@@ -1,0 +1,61 @@
+"""``reactive-nav``: one command for every job. Each subcommand lives in its own module and
+takes the rest of the command line, so ``reactive-nav CMD --help`` shows that command's flags."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+
+# subcommand -> (module with main(argv) -> int, one line of help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "service": (
+        "deploy.services",
+        "run one service: sim, detector, laser_processing, spiral, ibvs, mixer",
+    ),
+    "run": (
+        "deploy.run",
+        "run a scenario end to end: router, every service, metrics.json, report.png",
+    ),
+    "suite": (
+        "deploy.suite",
+        "run every catalogue scene (or a rooms folder) and tabulate the outcomes",
+    ),
+    "demo": ("deploy.demo", "what `make demo` runs: the armchair scene end to end"),
+    "scene": (
+        "sim_bridge.preview",
+        "draw a scenario: top.png (top-down) and camera.png (head camera)",
+    ),
+    "rooms": ("sim_bridge.rooms", "write random solvable rooms as scenario files"),
+    "bench": ("deploy.bench", "print the benchmark figures (and write them as JSON)"),
+    "up": ("deploy.supervise", "start the router and every service under supervisord"),
+    "down": ("deploy.supervise", "stop what `up` started"),
+    "status": ("deploy.supervise", "show the supervised services"),
+    "list": ("deploy.inspect", "list live services and their keys"),
+    "echo": ("deploy.inspect", "print the decoded messages of a key"),
+    "hz": ("deploy.inspect", "print the rate of a key"),
+}
+
+
+def usage() -> str:
+    width = max(map(len, COMMANDS))
+    lines = ["usage: reactive-nav COMMAND [ARGS...]", "", "commands:"]
+    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        print(usage())
+        return 0 if args else 2
+    command, rest = args[0], args[1:]
+    if command not in COMMANDS:
+        print(f"reactive-nav: unknown command {command!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[command][0])
+    return int(module.main(rest, command=command) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
