@@ -4,6 +4,7 @@ functions of an image, no I/O."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -17,6 +18,8 @@ REFINEMENTS = {
     "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
 }
 TAG_DICTIONARY = cv2.aruco.DICT_APRILTAG_36h11
+
+PARAMS_FILE = Path(__file__).with_name("params.toml")
 
 
 @dataclass(frozen=True)

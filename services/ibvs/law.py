@@ -1,0 +1,104 @@
+"""IBVS of base and head (thesis §2.6 eq. 8, App. E). Pure functions, no I/O.
+
+Features (App. C): for each corner, ``row = (v - c_y)/f`` and ``col = -(u - c_x)/f``. The
+camera's three controlled velocities, in the camera heading frame, are (lateral-left, forward,
+-yaw rate) — the columns of the interaction matrix L — and the robot Jacobian J maps
+q̇ = (v, ω, ω_p) to them, with the optical centre on the pan axis Δ ahead of the base centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from common.params import ParamError, positive
+
+DEPTHS = ("fixed", "tag_size")
+
+PARAMS_FILE = Path(__file__).with_name("params.toml")
+
+
+@dataclass(frozen=True)
+class IbvsParams:
+    """See ``params.toml``."""
+
+    lambda_v: float
+    lambda_omega: float
+    lambda_pan: float
+    max_linear_mps: float
+    max_angular_radps: float
+    max_pan_radps: float
+    depth: str
+    depth_m: float
+
+    def check(self) -> None:
+        positive(
+            self,
+            "lambda_v",
+            "lambda_omega",
+            "lambda_pan",
+            "max_linear_mps",
+            "max_angular_radps",
+            "max_pan_radps",
+            "depth_m",
+        )
+        if self.depth not in DEPTHS:
+            raise ParamError(f"parameter 'depth': expected one of {', '.join(DEPTHS)}")
+
+    @property
+    def gains(self) -> np.ndarray:
+        return np.array([self.lambda_v, self.lambda_omega, self.lambda_pan])
+
+    @property
+    def limits(self) -> np.ndarray:
+        return np.array([self.max_linear_mps, self.max_angular_radps, self.max_pan_radps])
+
+
+def interaction_matrix(s: np.ndarray, depth: np.ndarray | float) -> np.ndarray:
+    """L (8×3) of App. E: rows ``[0, row/z, row·col]`` and ``[-1/z, col/z, 1 + col²]``."""
+    s = np.asarray(s, float).reshape(4, 2)
+    z = np.broadcast_to(np.asarray(depth, float), (4,))
+    row, col = s[:, 0], s[:, 1]
+    L = np.empty((8, 3))
+    L[0::2] = np.stack([np.zeros(4), row / z, row * col], axis=1)
+    L[1::2] = np.stack([-1.0 / z, col / z, 1.0 + col * col], axis=1)
+    return L
+
+
+def robot_jacobian(theta_p: float, delta_m: float) -> np.ndarray:
+    """J (3×3) of App. E with the optical centre on the pan axis (c_x = c_y = 0)."""
+    c, s = math.cos(theta_p), math.sin(theta_p)
+    return np.array([[-s, delta_m * c, 0.0], [c, delta_m * s, 0.0], [0.0, -1.0, -1.0]])
+
+
+def depth_from_tag(s: np.ndarray, tag_size_m: float) -> float:
+    """The tag's depth from its apparent size: its mean side in normalised image units is
+    size/z (a fronto-parallel approximation)."""
+    c = np.asarray(s, float).reshape(4, 2)
+    sides = np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1)
+    return tag_size_m / float(np.mean(sides))
+
+
+def ibvs_command(
+    s: np.ndarray,
+    s_star: np.ndarray,
+    theta_p: float,
+    delta_m: float,
+    params: IbvsParams,
+    tag_size_m: float | None = None,
+) -> np.ndarray:
+    """q̇ = -Λ·(L·J)⁺·(s - s*) (eq. 8), each component saturated (|v| ≤ 0.5, |ω| ≤ 0.25,
+    |ω_p| ≤ 0.25 by default): (v, ω, ω_p)."""
+    if params.depth == "tag_size":
+        if tag_size_m is None:
+            raise ValueError("depth 'tag_size' needs tag_size_m")
+        depth = depth_from_tag(s, tag_size_m)
+    else:
+        depth = params.depth_m
+    LJ = interaction_matrix(s, depth) @ robot_jacobian(theta_p, delta_m)
+    error = np.asarray(s, float) - np.asarray(s_star, float)
+    q_dot = -params.gains * (np.linalg.pinv(LJ) @ error)
+    return np.clip(q_dot, -params.limits, params.limits)

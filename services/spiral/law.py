@@ -1,0 +1,113 @@
+"""The spiral-following law (thesis §2.7 eqs. 12-14, App. D) and the head law that keeps the
+tag in view meanwhile (App. D ``head_controller``). Pure functions, no I/O.
+
+Frames: robot frame x forward, y left; α is the angle of O_s in it and d its distance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from common.params import ParamError, positive
+
+SIDES = ("fixed", "towards_target")
+
+PARAMS_FILE = Path(__file__).with_name("params.toml")
+
+
+@dataclass(frozen=True)
+class SpiralParams:
+    """See ``params.toml``."""
+
+    alpha_star_deg: float
+    d_star_m: float
+    v_mps: float
+    lambda_s: float
+    lambda_head: float
+    head_depth_m: float
+    side: str
+    limit_omega: bool
+    hold_stale_features: bool
+
+    def check(self) -> None:
+        positive(self, "d_star_m", "lambda_s", "head_depth_m")
+        if self.side not in SIDES:
+            raise ParamError(f"parameter 'side': expected one of {', '.join(SIDES)}")
+
+
+@dataclass(frozen=True)
+class SpiralLatch:
+    """What the law latches when the mixer leaves IBVS mode (App. D
+    ``init_alphaDistance_controller``): α* (rad), d* and d(0) (m), v (m/s), λ_s."""
+
+    alpha_star: float
+    d_star: float
+    d0: float
+    v: float
+    lambda_s: float
+
+
+def latch(params: SpiralParams, d0: float, target_side: float = 1.0) -> SpiralLatch:
+    """The latch at distance ``d0`` from O_s; ``target_side`` (+1 left, -1 right) is used when
+    ``side`` is ``towards_target``."""
+    alpha_star = math.radians(params.alpha_star_deg)
+    if params.side == "towards_target":
+        alpha_star = math.copysign(abs(alpha_star), -target_side)
+    return SpiralLatch(alpha_star, params.d_star_m, d0, params.v_mps, params.lambda_s)
+
+
+def normalised_distance_error(d: float, d_star: float, d0: float) -> float:
+    """ε = sign(d* - d)·min(|d* - d| / |d* - d(0)|, 1) (eq. 14); ±1 when d(0) = d*."""
+    gap = abs(d_star - d0)
+    if gap < 1e-9:
+        return math.copysign(1.0, d_star - d) if d != d_star else 0.0
+    return math.copysign(min(abs(d_star - d) / gap, 1.0), d_star - d)
+
+
+def alpha_d(alpha_star: float, d_star: float, d0: float) -> float:
+    """α_d = sign(α*)·π - α* if d* > d(0), else α* (the seed's pair; the thesis prints the same
+    condition twice)."""
+    if d_star > d0:
+        return math.copysign(math.pi, alpha_star) - alpha_star
+    return alpha_star
+
+
+def spiral_omega(d: float, alpha: float, law: SpiralLatch) -> float:
+    """ω = λ_s·E_s + (v/d)·sin α, E_s = α - α* - α_d·ε (eqs. 12-13, without the α_d·ε̇ term,
+    as the seed)."""
+    eps = normalised_distance_error(d, law.d_star, law.d0)
+    error = alpha - law.alpha_star - alpha_d(law.alpha_star, law.d_star, law.d0) * eps
+    return law.lambda_s * error + (law.v / d) * math.sin(alpha)
+
+
+def head_omega(
+    y0: float,
+    theta_p: float,
+    v: float,
+    omega: float,
+    lambda_head: float,
+    delta_m: float,
+    depth_m: float,
+) -> float:
+    """ω_p = -(λ_h·Y0 + L_y·J_b·q_b) / (L_y·J_h) (App. D): turn the head so the tag's mean column
+    feature Y0 goes to 0 while the base moves with q_b = (v, ω). Camera on the pan axis
+    (c_x = c_y = 0)."""
+    l_y = np.array([-1.0 / depth_m, y0 / depth_m, 1.0 + y0 * y0])
+    j_b = np.array(
+        [
+            [-math.sin(theta_p), delta_m * math.cos(theta_p)],
+            [math.cos(theta_p), delta_m * math.sin(theta_p)],
+            [0.0, -1.0],
+        ]
+    )
+    j_h = np.array([0.0, 0.0, -1.0])
+    return float(-(lambda_head * y0 + l_y @ j_b @ np.array([v, omega])) / (l_y @ j_h))
+
+
+def mean_column(features: np.ndarray) -> float:
+    """Y0: the mean of the 4 column features (odd entries of the 8)."""
+    return float(np.mean(np.asarray(features, float)[1::2]))

@@ -1,0 +1,93 @@
+"""Parameter files: each shipped file has exactly its dataclass's fields (each default is
+defined once, there); overrides and profiles are checked and errors name what was wrong."""
+
+import dataclasses
+import tomllib
+
+import pytest
+
+from common import params
+from common.params import ParamError, parse_override
+from common.robot import ROBOT_FILE, Robot, load_robot
+from services.detector.detection import PARAMS_FILE as DETECTOR_FILE
+from services.detector.detection import DetectorParams
+from services.ibvs.law import PARAMS_FILE as IBVS_FILE
+from services.ibvs.law import IbvsParams
+from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
+from services.mixer.criteria import MixerParams
+from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
+from services.spiral.law import SpiralParams
+
+SHIPPED = [
+    (Robot, ROBOT_FILE),
+    (DetectorParams, DETECTOR_FILE),
+    (IbvsParams, IBVS_FILE),
+    (MixerParams, MIXER_FILE),
+    (SpiralParams, SPIRAL_FILE),
+]
+
+
+@pytest.mark.parametrize(("cls", "path"), SHIPPED, ids=lambda x: getattr(x, "__name__", ""))
+def test_shipped_file_matches_its_dataclass(cls, path) -> None:
+    raw = tomllib.loads(path.read_text())
+    profiles = raw.pop("profile", {})
+    assert set(raw) == {f.name for f in dataclasses.fields(cls)}
+    for profile in params.PROFILES:
+        assert isinstance(params.load(cls, path, profile=profile), cls)
+        assert set(profiles.get(profile, {})) <= set(raw)
+
+
+def test_no_field_has_a_default_in_code() -> None:
+    for cls, _ in SHIPPED:
+        for f in dataclasses.fields(cls):
+            assert f.default is dataclasses.MISSING, f"{cls.__name__}.{f.name}"
+
+
+def test_overrides_are_typed() -> None:
+    spiral = params.load(SpiralParams, SPIRAL_FILE, ["d_star_m=1", "side=towards_target"])
+    assert spiral.d_star_m == 1.0 and isinstance(spiral.d_star_m, float)
+    assert spiral.side == "towards_target"
+    assert parse_override("x=[1, 2]") == ("x", [1, 2])
+    assert parse_override("flag=true") == ("flag", True)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("d_star=1", "unknown parameter 'd_star'"),
+        ("d_star_m=far", "parameter 'd_star_m': expected float"),
+        ("limit_omega=1", "parameter 'limit_omega': expected true or false"),
+        ("d_star_m=-1", "parameter 'd_star_m': expected > 0"),
+        ("side=left", "parameter 'side'"),
+        ("noequals", "expected name=value"),
+    ],
+)
+def test_bad_overrides_name_the_parameter(override: str, message: str) -> None:
+    with pytest.raises(ParamError, match=message):
+        params.load(SpiralParams, SPIRAL_FILE, [override])
+
+
+def test_profile_table_replaces_defaults() -> None:
+    default = params.load(SpiralParams, SPIRAL_FILE)
+    thesis = params.load(SpiralParams, SPIRAL_FILE, profile="thesis")
+    assert default.limit_omega and not thesis.limit_omega
+    with pytest.raises(ParamError, match="profile 'fast'"):
+        params.load(SpiralParams, SPIRAL_FILE, profile="fast")
+
+
+def test_bad_files_name_the_file(tmp_path) -> None:
+    bad = tmp_path / "spiral.toml"
+    bad.write_text("d_star_m = [")
+    with pytest.raises(ParamError, match="not valid TOML"):
+        params.load(SpiralParams, bad)
+    bad.write_text("d_star_m = 1.0\n")
+    with pytest.raises(ParamError, match=r"spiral.toml: missing parameters"):
+        params.load(SpiralParams, bad)
+    with pytest.raises(ParamError, match="not found"):
+        params.load(SpiralParams, tmp_path / "absent.toml")
+
+
+def test_robot_description() -> None:
+    robot = load_robot()
+    assert robot.laser_angle_increment_rad == pytest.approx(2 * 1.9198 / 665)
+    assert robot.camera_matrix[0, 2] == robot.camera_cx_px

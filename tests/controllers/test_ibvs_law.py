@@ -1,0 +1,142 @@
+"""IBVS (eq. 8, App. E) on a pinhole model of the head camera with SPEC §4's kinematics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common import params
+from common.camera import (
+    corners_to_features,
+    project,
+    reference_features,
+    tag_corners_world,
+    world_to_camera,
+)
+from common.robot import load_robot
+from services.ibvs.law import (
+    PARAMS_FILE,
+    IbvsParams,
+    depth_from_tag,
+    ibvs_command,
+    interaction_matrix,
+    robot_jacobian,
+)
+
+ROBOT = load_robot()
+IBVS = params.load(IbvsParams, PARAMS_FILE)
+TAG, TAG_YAW, TAG_SIZE, STANDOFF = np.array([6.0, 0.0, 1.1]), math.pi, 0.5, 1.2
+CORNERS = tag_corners_world(TAG, TAG_YAW, TAG_SIZE)
+S_STAR = reference_features(
+    TAG,
+    TAG_YAW,
+    TAG_SIZE,
+    STANDOFF,
+    ROBOT.camera_z_m,
+    ROBOT.camera_f_px,
+    ROBOT.camera_cx_px,
+    ROBOT.camera_cy_px,
+)
+
+
+def camera_pose(q: np.ndarray) -> np.ndarray:
+    """The camera of a robot at q = (x, y, θ, θ_p): on the pan axis, Δ ahead of the base."""
+    x, y, th, thp = q
+    d = ROBOT.head_delta_m
+    return np.array([x + d * math.cos(th), y + d * math.sin(th), ROBOT.camera_z_m, th + thp])
+
+
+def features(q: np.ndarray) -> np.ndarray:
+    pixels = project(
+        world_to_camera(CORNERS, camera_pose(q)),
+        ROBOT.camera_f_px,
+        ROBOT.camera_cx_px,
+        ROBOT.camera_cy_px,
+    )
+    return corners_to_features(pixels, ROBOT.camera_f_px, ROBOT.camera_cx_px, ROBOT.camera_cy_px)
+
+
+def corner_error_px(s: np.ndarray) -> float:
+    diff = ((s - S_STAR) * ROBOT.camera_f_px).reshape(4, 2)
+    return float(np.max(np.hypot(diff[:, 0], diff[:, 1])))
+
+
+def in_view(s: np.ndarray) -> bool:
+    pixels = s.reshape(4, 2) * ROBOT.camera_f_px
+    return bool(np.all(np.abs(pixels[:, 1]) < 320) and np.all(np.abs(pixels[:, 0]) < 240))
+
+
+@pytest.mark.parametrize(
+    "start",
+    [
+        (0.0, 0.0, 0.0, 0.0),
+        (0.0, 1.0, -0.1, 0.0),
+        (1.0, -1.0, 0.2, 0.0),
+        (2.0, 0.5, 0.0, 0.15),
+        (-1.0, 0.0, 0.05, 0.0),
+        (3.0, -1.5, 0.3, 0.1),
+    ],
+)
+def test_every_corner_converges_within_2px_with_saturations(start) -> None:
+    q = np.array(start, float)
+    dt, limits = 0.02, IBVS.limits
+    assert in_view(features(q))
+    for _ in range(int(200 / dt)):
+        s = features(q)
+        assert in_view(s)
+        q_dot = ibvs_command(s, S_STAR, q[3], ROBOT.head_delta_m, IBVS)
+        assert np.all(np.abs(q_dot) <= limits + 1e-12)
+        v, omega, omega_p = q_dot
+        q += dt * np.array([v * math.cos(q[2]), v * math.sin(q[2]), omega, omega_p])
+        if corner_error_px(s) < 2.0:
+            break
+    assert corner_error_px(features(q)) < 2.0
+
+
+def test_saturations_are_applied() -> None:
+    far = features(np.array([-10.0, 0.0, 0.4, 0.0]))
+    q_dot = ibvs_command(far, S_STAR, 0.0, ROBOT.head_delta_m, IBVS)
+    assert np.any(np.isclose(np.abs(q_dot), IBVS.limits))
+    assert np.all(np.abs(q_dot) <= IBVS.limits)
+
+
+def test_robot_jacobian_matches_finite_differences_of_the_kinematics() -> None:
+    """J·q̇ equals the camera's (lateral-left, forward, -yaw rate) in its heading frame."""
+    rng = np.random.default_rng(7)
+    h = 1e-7
+    for _ in range(25):
+        q = np.array([*rng.uniform(-2, 2, 2), *rng.uniform(-math.pi, math.pi, 2)])
+        q_dot = rng.uniform(-1, 1, 3)
+        v, omega, omega_p = q_dot
+        q_next = q + h * np.array([v * math.cos(q[2]), v * math.sin(q[2]), omega, omega_p])
+        c0, c1 = camera_pose(q), camera_pose(q_next)
+        heading = c0[3]
+        dx, dy = (c1[:2] - c0[:2]) / h
+        lateral_left = -dx * math.sin(heading) + dy * math.cos(heading)
+        forward = dx * math.cos(heading) + dy * math.sin(heading)
+        measured = np.array([lateral_left, forward, -(c1[3] - c0[3]) / h])
+        np.testing.assert_allclose(
+            robot_jacobian(q[3], ROBOT.head_delta_m) @ q_dot, measured, atol=1e-6
+        )
+
+
+def test_interaction_matrix_predicts_feature_motion() -> None:
+    """L·J·q̇ with the true depths equals the features' finite-difference rate."""
+    q = np.array([1.0, 0.3, 0.1, -0.05])
+    depth = world_to_camera(CORNERS, camera_pose(q))[:, 2]
+    q_dot = np.array([0.2, 0.1, -0.05])
+    h = 1e-6
+    v, omega, omega_p = q_dot
+    q_next = q + h * np.array([v * math.cos(q[2]), v * math.sin(q[2]), omega, omega_p])
+    s_dot = (features(q_next) - features(q)) / h
+    predicted = interaction_matrix(features(q), depth) @ robot_jacobian(q[3], ROBOT.head_delta_m)
+    np.testing.assert_allclose(predicted @ q_dot, s_dot, atol=1e-5)
+
+
+def test_depth_from_tag_size() -> None:
+    q = np.array([3.0, 0.0, 0.0, 0.0])
+    true_depth = TAG[0] - camera_pose(q)[0]
+    assert depth_from_tag(features(q), TAG_SIZE) == pytest.approx(true_depth, rel=1e-6)
+    estimated = params.replace(IBVS, depth="tag_size")
+    q_dot = ibvs_command(features(q), S_STAR, 0.0, ROBOT.head_delta_m, estimated, TAG_SIZE)
+    assert q_dot[0] > 0  # drives towards the tag
