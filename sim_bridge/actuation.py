@@ -1,0 +1,82 @@
+"""Actuation (SPEC §4, §5.3): base velocity commands to wheel speeds and head targets to the pan
+actuator's set point, within the robot's limits. Pure bookkeeping: no MuJoCo here."""
+
+from __future__ import annotations
+
+import math
+
+from common.robot import Robot
+
+
+def clamp(value: float, limit: float) -> float:
+    """``value`` within [-limit, limit]."""
+    return max(-limit, min(limit, value))
+
+
+def rate_limit(current: float, target: float, max_step: float) -> float:
+    """``current`` moved towards ``target`` by at most ``max_step``."""
+    return current + clamp(target - current, max_step)
+
+
+def wheel_speeds(v_mps: float, omega_radps: float, robot: Robot) -> tuple[float, float]:
+    """Left and right wheel speeds (rad/s, positive rolls forward) of a base moving at
+    ``v_mps`` forward and turning at ``omega_radps`` (left positive)."""
+    half = robot.wheel_separation_m / 2
+    r = robot.wheel_radius_m
+    return (v_mps - omega_radps * half) / r, (v_mps + omega_radps * half) / r
+
+
+class BaseDrive:
+    """The base controller, as ros2_control's diff_drive_controller: the last ``cmd_vel``
+    (v in m/s, ω in rad/s) clamped to |v| <= max_linear, |ω| <= max_angular; zero once it is
+    older than ``cmd_vel_timeout_s`` of sim time (or before the first); the velocity actually
+    commanded moves towards that target within the acceleration limits, one control tick at
+    a time."""
+
+    def __init__(self, robot: Robot) -> None:
+        self._robot = robot
+        self._target = (0.0, 0.0)
+        self._stamp_s = -math.inf
+        self.v_mps = 0.0
+        self.omega_radps = 0.0
+
+    def command(self, v_mps: float, omega_radps: float, time_s: float) -> None:
+        """A ``cmd_vel`` that arrived at sim time ``time_s`` (s)."""
+        r = self._robot
+        self._target = (clamp(v_mps, r.max_linear_mps), clamp(omega_radps, r.max_angular_radps))
+        self._stamp_s = time_s
+
+    def target(self, time_s: float) -> tuple[float, float]:
+        """The (v, ω) the base heads for at sim time ``time_s``: zero when the command is
+        stale."""
+        if time_s - self._stamp_s > self._robot.cmd_vel_timeout_s:
+            return 0.0, 0.0
+        return self._target
+
+    def update(self, time_s: float, dt_s: float) -> tuple[float, float]:
+        """Advance the commanded velocity by one tick of ``dt_s`` starting at ``time_s``;
+        return the wheel speeds (rad/s) to drive."""
+        v, omega = self.target(time_s)
+        r = self._robot
+        self.v_mps = rate_limit(self.v_mps, v, r.max_linear_accel_mps2 * dt_s)
+        self.omega_radps = rate_limit(self.omega_radps, omega, r.max_angular_accel_radps2 * dt_s)
+        return wheel_speeds(self.v_mps, self.omega_radps, r)
+
+
+class HeadDrive:
+    """The head's pan: a target angle (rad) clamped to the pan limit; the position actuator's
+    set point moves towards it at no more than ``head_max_pan_speed_radps``."""
+
+    def __init__(self, robot: Robot, pan_rad: float) -> None:
+        self._robot = robot
+        self.target_rad = clamp(pan_rad, robot.head_pan_limit_rad)
+        self.setpoint_rad = self.target_rad
+
+    def command(self, pan_rad: float) -> None:
+        self.target_rad = clamp(pan_rad, self._robot.head_pan_limit_rad)
+
+    def update(self, dt_s: float) -> float:
+        """Advance the set point by one tick of ``dt_s``; return it (rad)."""
+        step = self._robot.head_max_pan_speed_radps * dt_s
+        self.setpoint_rad = rate_limit(self.setpoint_rad, self.target_rad, step)
+        return self.setpoint_rad

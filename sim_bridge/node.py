@@ -1,0 +1,137 @@
+"""sim: the MuJoCo world as a service (SPEC §5). Subscribes NS/mobile_base_controller/cmd_vel and
+NS/head_controller/command; publishes NS/clock, NS/scan_raw, NS/xtion/rgb/image_raw,
+NS/joint_states and NS/sim/truth, each stamped with the sim time it was sampled at.
+
+Clock (SPEC §5.4): *realtime* steps one control tick per control period of wall time and applies
+the latest commands; *lockstep* steps only once the mixer's commands for the current tick have
+arrived, or after ``lockstep_deadline_s`` of wall time (a miss, counted in the truth). Either way
+the clock starts only once every service named by ``--await`` is alive.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+from common.liveliness import Liveliness
+from common.messages import JointTrajectory, Twist
+from common.node import Node, Service, run_service
+from common.robot import load_robot
+from sim_bridge.params import PARAMS_FILE, SimParams
+from sim_bridge.scenario import load_scenario
+from sim_bridge.sim import Simulation, Tick
+
+log = logging.getLogger(__name__)
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", required=True, metavar="NAME|FILE")
+    parser.add_argument(
+        "--await",
+        dest="await_services",
+        nargs="*",
+        default=[],
+        metavar="SERVICE",
+        help="services that must be alive before the clock starts (their liveliness tokens)",
+    )
+
+
+class Commands:
+    """The stamps (ns) of the latest commands, for lockstep's wait."""
+
+    def __init__(self) -> None:
+        self.cmd_vel_ns = -1
+        self.head_ns = -1
+
+    def arrived_for(self, tick_ns: int) -> Callable[[], bool]:
+        return lambda: self.cmd_vel_ns >= tick_ns and self.head_ns >= tick_ns
+
+
+def build(
+    node: Node, params: SimParams, args: argparse.Namespace
+) -> Callable[[threading.Event], None]:
+    scenario = load_scenario(args.scenario)
+    robot = load_robot()
+    sim = Simulation(scenario, robot, params)
+    commands = Commands()
+    out = {
+        "clock": node.publisher("clock"),
+        "scan": node.publisher("scan"),
+        # Realtime: a late frame is worth less than the next one; lockstep loses nothing.
+        "image": node.publisher("image", drop_when_congested=not node.lockstep),
+        "joint_states": node.publisher("joint_states"),
+        "truth": node.publisher("truth"),
+    }
+
+    def on_cmd_vel(msg: Twist) -> None:
+        sim.set_cmd_vel(msg.linear.x, msg.angular.z)
+        commands.cmd_vel_ns = msg.header.stamp.ns
+
+    def on_head(msg: JointTrajectory) -> None:
+        try:
+            target = msg.target_of(robot.head_pan_joint)
+        except ValueError:
+            node.drops.drop(
+                node.key("head_command"), ValueError(f"no {robot.head_pan_joint} in joint_names")
+            )
+            return
+        sim.set_head_target(target)
+        commands.head_ns = msg.header.stamp.ns
+
+    def publish(tick: Tick) -> None:
+        out["clock"].put(tick.clock)  # first: the reference of every stage's latency
+        if tick.scan is not None:
+            out["scan"].put(tick.scan)
+        if tick.image is not None:
+            out["image"].put(tick.image)
+        out["joint_states"].put(tick.joint_states)
+        out["truth"].put(tick.truth)
+
+    def loop(stop: threading.Event) -> None:
+        node.announce()
+        liveliness = Liveliness(node.session, node.namespace)
+        missing = liveliness.wait_for(
+            args.await_services, params.await_timeout_s, give_up=stop.is_set
+        )
+        liveliness.close()
+        if missing and not stop.is_set():
+            sim.close()
+            raise RuntimeError(
+                f"not alive after {params.await_timeout_s:.0f} s: {', '.join(sorted(missing))}"
+            )
+        log.info("clock starts (%s) with %s", node.clock_mode, scenario.name)
+        tick = sim.sample()
+        next_wall = time.monotonic()
+        try:
+            while not stop.is_set():
+                publish(tick)
+                if node.lockstep:
+                    deadline = time.monotonic() + params.lockstep_deadline_s
+                    if not node.dispatch(deadline, commands.arrived_for(tick.clock.ns)):
+                        sim.record_deadline_miss()
+                else:
+                    next_wall += params.control_period_s
+                    node.dispatch(next_wall)
+                    next_wall = max(next_wall, time.monotonic() - params.control_period_s)
+                tick = sim.step()
+        finally:
+            sim.close()
+
+    node.on("cmd_vel", on_cmd_vel)
+    node.on("head_command", on_head)
+    return loop
+
+
+SERVICE = Service("sim", __doc__.split("\n")[0], SimParams, PARAMS_FILE, build, add_args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(SERVICE, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""The robot's sensors (SPEC §4, §5.2): laser by ray casting, head camera by offscreen
+rendering, joint states from the model. Each turns the current ``MjData`` into a message."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from common.messages import Header, Image, JointState, LaserScan
+from common.robot import Robot
+from sim_bridge import robot as robot_mjcf
+from sim_bridge import world
+from sim_bridge.params import SimParams
+
+
+class Laser:
+    """A planar scan from the laser site by ``mujoco.mj_multiRay``: only obstacle geoms are
+    hit (the robot's, the floor's and the tag's groups are skipped). As in ROS (REP 117) a beam
+    with no return within ``laser_range_max_m`` is ``+inf`` and one nearer than
+    ``laser_range_min_m`` is ``-inf``. Optional Gaussian noise, seeded, on every return."""
+
+    def __init__(self, model: mujoco.MjModel, robot: Robot, params: SimParams) -> None:
+        self._model = model
+        self._robot = robot
+        self._site = model.site(robot_mjcf.LASER_SITE).id
+        angles = robot.laser_angle_min_rad + robot.laser_angle_increment_rad * np.arange(
+            robot.laser_beams
+        )
+        self._local = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
+        self._groups = np.zeros(mujoco.mjNGROUP, np.uint8)
+        self._groups[world.OBSTACLE_GROUP] = 1
+        self._geom = np.zeros(robot.laser_beams, np.int32)
+        self._dist = np.zeros(robot.laser_beams)
+        self._noise_std = params.laser_noise_std_m
+        self._rng = np.random.default_rng(params.laser_noise_seed)
+
+    def cast(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The exact distance (m; ``inf`` for no return within range) and geom id (-1 for none)
+        of every beam, noise-free."""
+        origin = data.site_xpos[self._site]
+        rotation = data.site_xmat[self._site].reshape(3, 3)
+        directions = self._local @ rotation.T
+        mujoco.mj_multiRay(
+            self._model,
+            data,
+            origin,
+            directions.ravel(),
+            self._groups,
+            1,
+            -1,
+            self._geom,
+            self._dist,
+            None,
+            self._robot.laser_beams,
+            self._robot.laser_range_max_m,
+        )
+        hit = self._geom >= 0
+        return np.where(hit, self._dist, math.inf), np.where(hit, self._geom, -1)
+
+    def ranges(self, data: mujoco.MjData) -> np.ndarray:
+        """The ranges (m) a scan reports: noise added, then the REP 117 infinities."""
+        distances, _ = self.cast(data)
+        if self._noise_std > 0:
+            distances = distances + self._rng.normal(0.0, self._noise_std, distances.shape)
+        r = self._robot
+        distances = np.where(distances > r.laser_range_max_m, math.inf, distances)
+        return np.where(distances < r.laser_range_min_m, -math.inf, distances)
+
+    def scan(self, data: mujoco.MjData, stamp_ns: int) -> LaserScan:
+        r = self._robot
+        return LaserScan(
+            header=Header.at(stamp_ns, robot_mjcf.LASER_SITE),
+            angle_min=r.laser_angle_min_rad,
+            angle_max=r.laser_angle_max_rad,
+            angle_increment=r.laser_angle_increment_rad,
+            time_increment=0.0,  # every beam at the same instant
+            scan_time=1.0 / r.laser_rate_hz,
+            range_min=r.laser_range_min_m,
+            range_max=r.laser_range_max_m,
+            ranges=self.ranges(data).astype(np.float32),
+        )
+
+
+class Camera:
+    """The head camera: ``mujoco.Renderer`` offscreen (``MUJOCO_GL=egl``), no shadows, no
+    reflections, no multisampling; ``rgb8``, row 0 at the top. Call :meth:`close`."""
+
+    def __init__(self, model: mujoco.MjModel, robot: Robot) -> None:
+        self._renderer = mujoco.Renderer(model, robot.camera_height_px, robot.camera_width_px)
+        flags = self._renderer.scene.flags
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+            flags[flag] = 0
+        self._camera = model.camera(robot_mjcf.CAMERA).id
+
+    def pixels(self, data: mujoco.MjData) -> np.ndarray:
+        """The (H, W, 3) uint8 frame of the current state."""
+        self._renderer.update_scene(data, self._camera)
+        return self._renderer.render()
+
+    def image(self, data: mujoco.MjData, stamp_ns: int) -> Image:
+        return Image.from_array(Header.at(stamp_ns, robot_mjcf.CAMERA_FRAME), self.pixels(data))
+
+    def close(self) -> None:
+        self._renderer.close()
+
+
+class Joints:
+    """Every joint of the robot by name: the head's pan and tilt, both wheels; position (rad),
+    velocity (rad/s) and actuator effort (N·m)."""
+
+    def __init__(self, model: mujoco.MjModel, robot: Robot) -> None:
+        self.names = [
+            robot.head_pan_joint,
+            robot.head_tilt_joint,
+            robot.wheel_left_joint,
+            robot.wheel_right_joint,
+        ]
+        joints = [model.joint(n) for n in self.names]
+        self._qpos = np.array([j.qposadr[0] for j in joints])
+        self._dof = np.array([j.dofadr[0] for j in joints])
+
+    def state(self, data: mujoco.MjData, stamp_ns: int) -> JointState:
+        return JointState(
+            header=Header.at(stamp_ns),
+            name=list(self.names),
+            position=data.qpos[self._qpos].tolist(),
+            velocity=data.qvel[self._dof].tolist(),
+            effort=data.qfrc_actuator[self._dof].tolist(),
+        )

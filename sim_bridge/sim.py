@@ -1,0 +1,212 @@
+"""The simulation's stepping API (SPEC §5), independent of any transport.
+
+One :meth:`Simulation.step` is one control tick (``control_period_s``): the latest commands are
+applied, physics advances by ``control_period_s / physics_timestep_s`` MuJoCo steps, and the
+messages due at the new time are returned. Tick ``n`` is at sim time ``n * control_period_s``;
+every stamp is that time in ns. A sensor of rate R is sampled at the first tick whose time
+reaches its k-th due time k/R (k = 0, 1, ...), so its average rate is exactly R.
+:meth:`Simulation.sample` gives tick 0's messages before the first step.
+
+The same inputs give bit-identical outputs: MuJoCo is deterministic, the laser noise is seeded,
+and sim time never follows message arrival.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import TracebackType
+
+import mujoco
+import numpy as np
+
+from common.messages import Clock, Image, JointState, LaserScan, SimTruth, Time
+from common.robot import Robot
+from sim_bridge import robot as robot_mjcf
+from sim_bridge.actuation import BaseDrive, HeadDrive
+from sim_bridge.params import SimParams
+from sim_bridge.scenario import Scenario
+from sim_bridge.sensors import Camera, Joints, Laser
+from sim_bridge.truth import Truth
+from sim_bridge.world import build_model
+
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class Tick:
+    """The messages of one control tick; ``scan`` and ``image`` are None when not due."""
+
+    clock: Clock
+    joint_states: JointState
+    scan: LaserScan | None
+    image: Image | None
+    truth: SimTruth
+
+
+class _Schedule:
+    """The ticks at which a sensor of ``rate_hz`` is sampled: due times k/rate, k = 0, 1, ..."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self._rate_hz = rate_hz
+        self._count = 0
+
+    def due(self, time_ns: int) -> bool:
+        """Whether a sample is due at ``time_ns``; if so, it counts as taken."""
+        if self._count * NS_PER_S > time_ns * self._rate_hz:
+            return False
+        while self._count * NS_PER_S <= time_ns * self._rate_hz:
+            self._count += 1
+        return True
+
+
+class Simulation:
+    """A scenario's world with the robot at its start pose.
+
+    ``camera=False`` skips the renderer (no images), for physics-only uses. Call
+    :meth:`close` (or use it as a context manager) to free the renderer."""
+
+    def __init__(
+        self, scenario: Scenario, robot: Robot, params: SimParams, *, camera: bool = True
+    ) -> None:
+        self.scenario = scenario
+        self.robot = robot
+        self.params = params
+        self.model = build_model(scenario, robot, params)
+        self.data = mujoco.MjData(self.model)
+        self._tick = 0
+        self._period_ns = params.control_period_ns
+        self.deadline_misses = 0
+        self._base = BaseDrive(robot)
+        self._head = HeadDrive(robot, scenario.robot.head_rad)
+        self._laser = Laser(self.model, robot, params)
+        self._camera = Camera(self.model, robot) if camera else None
+        self._joints = Joints(self.model, robot)
+        self._truth = Truth(self.model, robot, params)
+        self._scan_schedule = _Schedule(robot.laser_rate_hz)
+        self._image_schedule = _Schedule(robot.camera_rate_hz)
+        m = self.model
+        self._wheels = [
+            m.actuator(robot.wheel_left_joint + robot_mjcf.WHEEL_ACTUATOR_SUFFIX).id,
+            m.actuator(robot.wheel_right_joint + robot_mjcf.WHEEL_ACTUATOR_SUFFIX).id,
+        ]
+        self._pan = m.actuator(robot.head_pan_joint + robot_mjcf.HEAD_ACTUATOR_SUFFIX).id
+        self._place_robot()
+
+    def _place_robot(self) -> None:
+        """The initial state: the base at the scenario's start pose, the head at its pan."""
+        start = self.scenario.robot
+        x, y, _ = start.pose
+        yaw = start.yaw_rad
+        root = self.data.joint(robot_mjcf.ROOT_JOINT)
+        root.qpos[:] = (x, y, 0.0, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        self.data.joint(self.robot.head_pan_joint).qpos[0] = self._head.setpoint_rad
+        self.data.ctrl[self._pan] = self._head.setpoint_rad
+        mujoco.mj_forward(self.model, self.data)
+
+    # --- time -------------------------------------------------------------------------------
+
+    @property
+    def tick(self) -> int:
+        """The index of the current tick (0 before the first step)."""
+        return self._tick
+
+    @property
+    def time_ns(self) -> int:
+        return self._tick * self._period_ns
+
+    @property
+    def time_s(self) -> float:
+        return self.time_ns / NS_PER_S
+
+    # --- commands ---------------------------------------------------------------------------
+
+    def set_cmd_vel(self, v_mps: float, omega_radps: float) -> None:
+        """The base's velocity command, arrived now (its age counts towards the timeout)."""
+        self._base.command(v_mps, omega_radps, self.time_s)
+
+    def set_head_target(self, pan_rad: float) -> None:
+        """The head's pan target (rad), clamped to the pan limit."""
+        self._head.command(pan_rad)
+
+    def record_deadline_miss(self) -> None:
+        """Count a lockstep tick that went on without the mixer's command (SPEC §5.4)."""
+        self.deadline_misses += 1
+
+    # --- stepping ---------------------------------------------------------------------------
+
+    def step(self) -> Tick:
+        """Advance one control tick and return the messages due at the new time."""
+        dt = self.params.control_period_s
+        self.data.ctrl[self._wheels] = self._base.update(self.time_s, dt)
+        self.data.ctrl[self._pan] = self._head.update(dt)
+        for _ in range(self.params.substeps):
+            mujoco.mj_step(self.model, self.data)
+        self._tick += 1
+        return self.sample()
+
+    def sample(self) -> Tick:
+        """The messages due at the current tick (at tick 0: every sensor)."""
+        now = self.time_ns
+        scan = self.cast_scan() if self._scan_schedule.due(now) else None
+        image = None
+        if self._camera is not None and self._image_schedule.due(now):
+            image = self.render_image()
+        clock = Clock(
+            Time.from_ns(now), self._tick, self._period_ns, scan is not None, image is not None
+        )
+        return Tick(clock, self.joint_states(), scan, image, self.truth())
+
+    # --- sensors, usable alone --------------------------------------------------------------
+
+    def cast_scan(self) -> LaserScan:
+        """A laser scan of the current state."""
+        return self._laser.scan(self.data, self.time_ns)
+
+    def laser_hits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The noise-free distance (m, ``inf`` for none) and geom id of every beam now."""
+        return self._laser.cast(self.data)
+
+    def render_image(self) -> Image:
+        """The head camera's frame of the current state."""
+        if self._camera is None:
+            raise RuntimeError("this Simulation was made with camera=False")
+        return self._camera.image(self.data, self.time_ns)
+
+    def joint_states(self) -> JointState:
+        return self._joints.state(self.data, self.time_ns)
+
+    def truth(self) -> SimTruth:
+        return self._truth.sample(self.data, self.time_ns, self.deadline_misses)
+
+    @property
+    def obstacle_geoms(self) -> list[str]:
+        """The names of the geoms the laser sees and the clearance measures."""
+        return [self.model.geom(int(g)).name for g in self._truth.obstacle_geoms]
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo's warnings raised so far, by name, with their counts."""
+        return {
+            mujoco.mjtWarning(i).name: int(self.data.warning[i].number)
+            for i in range(mujoco.mjtWarning.mjNWARNING)
+            if self.data.warning[i].number
+        }
+
+    # --- life -------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Free the renderer."""
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

@@ -1,0 +1,297 @@
+"""The world builder (SPEC §5.1): a scenario's scene MJCF, which includes the robot's.
+
+The scene holds the floor, the obstacles (primitives, and furniture made of primitives that fit
+the piece's ``size`` box before its yaw) and the tag: a thin plate whose printed face is at
+``target.position``, looking along ``target.yaw_deg``, textured at build time from OpenCV's
+``DICT_APRILTAG_36h11`` with a white margin around the black border.
+
+Geom groups: obstacles :data:`OBSTACLE_GROUP` (the laser sees them), floor :data:`FLOOR_GROUP`
+and tag :data:`TAG_GROUP` (the laser does not: the tag floats at camera height with no stand),
+robot ``robot.ROBOT_GROUP``. Lights cast no shadows and the offscreen buffer has no
+multisampling: a frame renders in a few milliseconds (SPEC §4).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import mujoco
+import numpy as np
+
+from common.robot import Robot
+from services.detector.detection import tag_dictionary
+from sim_bridge import robot as robot_mjcf
+from sim_bridge.params import SimParams
+from sim_bridge.scenario import Cylinder, Obstacle, Prop, Scenario, Sphere, Wall
+
+OBSTACLE_GROUP = 0
+FLOOR_GROUP = 1
+TAG_GROUP = 2
+FLOOR_GEOM = "floor"
+TAG_GEOM = "tag"
+OBSTACLE_PREFIX = "obstacle"
+ROBOT_FILE = "robot.xml"
+TAG_FILE = "tag.png"
+
+# Furniture proportions, as fractions of the piece's size (sx, sy, sz), taken from common
+# furniture: a 1.2 x 0.8 x 0.75 m table has a 3.75 cm top on legs of 2.4 cm radius; a 0.9 m
+# chair a seat at 0.45 m; a sofa is 0.45 of its smaller side deep; an armchair's seat is at
+# 0.45 of its height, its arms at 0.65, its back 0.2 of its depth thick.
+TABLE_TOP_THICKNESS = 0.05  # of sz
+TABLE_LEG_RADIUS = 0.03  # of min(sx, sy); each leg's centre is 2 radii in from the edges
+CHAIR_SEAT_HEIGHT = 0.5  # of sz
+CHAIR_SEAT_THICKNESS = 0.05  # of sz
+CHAIR_LEG_RADIUS = 0.04  # of min(sx, sy)
+CHAIR_BACK_THICKNESS = 0.1  # of sx
+SOFA_DEPTH = 0.45  # of min(sx, sy)
+ARMCHAIR_SEAT_HEIGHT = 0.45  # of sz
+ARMCHAIR_ARM_HEIGHT = 0.65  # of sz
+ARMCHAIR_ARM_WIDTH = 0.15  # of sy
+ARMCHAIR_BACK_THICKNESS = 0.2  # of sx
+
+# Rendering: a headlight at the camera and a light from above; no shadows.
+HEADLIGHT = 'ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"'
+TOP_LIGHT = 'pos="0 0 6" dir="0 0 -1" directional="true" diffuse="0.3 0.3 0.3" specular="0 0 0"'
+MATERIALS = {
+    "obstacle": "0.45 0.55 0.7 1",
+    "wood": "0.55 0.38 0.22 1",
+    "fabric": "0.35 0.45 0.35 1",
+    "wall": "0.85 0.83 0.78 1",
+}
+_MATERIAL_OF = {
+    "box": "obstacle",
+    "cylinder": "obstacle",
+    "sphere": "obstacle",
+    "table": "wood",
+    "chair": "wood",
+    "l_sofa": "fabric",
+    "armchair": "fabric",
+    "wall": "wall",
+}
+
+
+@dataclass(frozen=True)
+class Part:
+    """One primitive of an obstacle: ``shape`` box | cylinder | sphere, MuJoCo's ``size``
+    (box half extents, cylinder radius and half height, sphere radius; m) and its centre
+    (m) in the obstacle's frame (x, y on the floor at the obstacle's position, z up)."""
+
+    name: str
+    shape: str
+    size: tuple[float, ...]
+    centre: tuple[float, float, float]
+
+
+def _box(name: str, x0: float, x1: float, y0: float, y1: float, z0: float, z1: float) -> Part:
+    """The box spanning [x0, x1] x [y0, y1] x [z0, z1] (m)."""
+    return Part(
+        name,
+        "box",
+        ((x1 - x0) / 2, (y1 - y0) / 2, (z1 - z0) / 2),
+        ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2),
+    )
+
+
+def _legs(sx: float, sy: float, height: float, radius: float) -> list[Part]:
+    """Four vertical cylinders of ``radius`` from the floor to ``height``, two radii in from
+    the corners of the sx x sy footprint."""
+    ix, iy = sx / 2 - 2 * radius, sy / 2 - 2 * radius
+    corners = ((ix, iy), (ix, -iy), (-ix, -iy), (-ix, iy))
+    return [
+        Part(f"leg{i}", "cylinder", (radius, height / 2), (x, y, height / 2))
+        for i, (x, y) in enumerate(corners)
+    ]
+
+
+def box_parts(sx: float, sy: float, sz: float) -> list[Part]:
+    return [_box("box", -sx / 2, sx / 2, -sy / 2, sy / 2, 0.0, sz)]
+
+
+def table_parts(sx: float, sy: float, sz: float) -> list[Part]:
+    """A top at height ``sz`` on four legs: a laser below the top sees only the legs."""
+    top = TABLE_TOP_THICKNESS * sz
+    legs = _legs(sx, sy, sz - top, TABLE_LEG_RADIUS * min(sx, sy))
+    return [_box("top", -sx / 2, sx / 2, -sy / 2, sy / 2, sz - top, sz), *legs]
+
+
+def chair_parts(sx: float, sy: float, sz: float) -> list[Part]:
+    """A seat on four legs and a back along the -x edge (one sits facing +x)."""
+    seat_top = CHAIR_SEAT_HEIGHT * sz
+    seat_bottom = seat_top - CHAIR_SEAT_THICKNESS * sz
+    back = CHAIR_BACK_THICKNESS * sx
+    return [
+        _box("seat", -sx / 2, sx / 2, -sy / 2, sy / 2, seat_bottom, seat_top),
+        _box("back", -sx / 2, -sx / 2 + back, -sy / 2, sy / 2, seat_top, sz),
+        *_legs(sx, sy, seat_bottom, CHAIR_LEG_RADIUS * min(sx, sy)),
+    ]
+
+
+def l_sofa_parts(sx: float, sy: float, sz: float) -> list[Part]:
+    """Two boxes in an L: one along the -y edge, one along the -x edge."""
+    d = SOFA_DEPTH * min(sx, sy)
+    return [
+        _box("long", -sx / 2, sx / 2, -sy / 2, -sy / 2 + d, 0.0, sz),
+        _box("short", -sx / 2, -sx / 2 + d, -sy / 2 + d, sy / 2, 0.0, sz),
+    ]
+
+
+def armchair_parts(sx: float, sy: float, sz: float) -> list[Part]:
+    """A seat between two arms and a full-height back along the -x edge (facing +x)."""
+    back = -sx / 2 + ARMCHAIR_BACK_THICKNESS * sx
+    arm = ARMCHAIR_ARM_WIDTH * sy
+    arm_top = ARMCHAIR_ARM_HEIGHT * sz
+    return [
+        _box("back", -sx / 2, back, -sy / 2, sy / 2, 0.0, sz),
+        _box("seat", back, sx / 2, -sy / 2 + arm, sy / 2 - arm, 0.0, ARMCHAIR_SEAT_HEIGHT * sz),
+        _box("arm_left", back, sx / 2, sy / 2 - arm, sy / 2, 0.0, arm_top),
+        _box("arm_right", back, sx / 2, -sy / 2, -sy / 2 + arm, 0.0, arm_top),
+    ]
+
+
+PROP_BUILDERS: dict[str, Callable[[float, float, float], list[Part]]] = {
+    "box": box_parts,
+    "table": table_parts,
+    "chair": chair_parts,
+    "l_sofa": l_sofa_parts,
+    "armchair": armchair_parts,
+}
+
+
+def obstacle_parts(obstacle: Obstacle) -> tuple[tuple[float, float], float, list[Part]]:
+    """An obstacle's position (x, y; m), yaw (rad) and primitives in its own frame."""
+    if isinstance(obstacle, Prop):
+        return obstacle.position, obstacle.yaw_rad, PROP_BUILDERS[obstacle.type](*obstacle.size)
+    if isinstance(obstacle, Cylinder):
+        half = obstacle.height / 2
+        part = Part("cylinder", "cylinder", (obstacle.radius, half), (0.0, 0.0, half))
+        return obstacle.position, 0.0, [part]
+    if isinstance(obstacle, Sphere):
+        part = Part("sphere", "sphere", (obstacle.radius,), (0.0, 0.0, obstacle.z))
+        return obstacle.position, 0.0, [part]
+    if isinstance(obstacle, Wall):
+        (x0, y0), (x1, y1) = obstacle.start, obstacle.end
+        half = math.hypot(x1 - x0, y1 - y0) / 2
+        t = obstacle.thickness / 2
+        wall = _box("wall", -half, half, -t, t, 0.0, obstacle.height)
+        return ((x0 + x1) / 2, (y0 + y1) / 2), math.atan2(y1 - y0, x1 - x0), [wall]
+    raise TypeError(f"not an obstacle: {obstacle!r}")
+
+
+def _n(*values: float) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _quat(yaw_rad: float) -> str:
+    return _n(math.cos(yaw_rad / 2), 0, 0, math.sin(yaw_rad / 2))
+
+
+def obstacle_xml(index: int, obstacle: Obstacle) -> list[str]:
+    """The geoms of obstacle ``index``, named ``obstacle{index}_{type}[_{part}]``."""
+    (px, py), yaw, parts = obstacle_parts(obstacle)
+    c, s = math.cos(yaw), math.sin(yaw)
+    material = _MATERIAL_OF[obstacle.type]
+    geoms = []
+    for part in parts:
+        lx, ly, lz = part.centre
+        name = f"{OBSTACLE_PREFIX}{index}_{obstacle.type}"
+        if part.name != obstacle.type:
+            name += f"_{part.name}"
+        pos = _n(px + c * lx - s * ly, py + s * lx + c * ly, lz)
+        geoms.append(
+            f'<geom name="{name}" type="{part.shape}" size="{_n(*part.size)}" pos="{pos}" '
+            f'quat="{_quat(yaw)}" material="{material}"/>'
+        )
+    return geoms
+
+
+def tag_cells(params: SimParams) -> tuple[int, int]:
+    """The tag's side in cells, black border included, and the plate's side in cells."""
+    cells = tag_dictionary().markerSize + 2  # the data bits and a one-cell black border
+    return cells, cells + 2 * params.tag_margin_cells
+
+
+def tag_texture(tag_id: int, params: SimParams) -> np.ndarray:
+    """The plate's image (grey levels): tag ``tag_id`` and its white margin, ``tag_cell_px``
+    pixels a cell, row 0 at the top of the printed face."""
+    cells, _ = tag_cells(params)
+    side = cells * params.tag_cell_px
+    marker = cv2.aruco.generateImageMarker(tag_dictionary(), tag_id, side, borderBits=1)
+    margin = params.tag_margin_cells * params.tag_cell_px
+    return cv2.copyMakeBorder(marker, *(margin,) * 4, cv2.BORDER_CONSTANT, value=255)
+
+
+def tag_xml(scenario: Scenario, params: SimParams) -> str:
+    """The tag plate: a thin box whose +x face carries the texture; that face's centre is at
+    ``target.position`` (the box centre sits half a thickness behind it)."""
+    target = scenario.target
+    cells, plate_cells = tag_cells(params)
+    half_side = target.size * plate_cells / cells / 2
+    t = params.tag_thickness_m / 2
+    yaw = target.yaw_rad
+    x, y, z = target.position
+    centre = _n(x - t * math.cos(yaw), y - t * math.sin(yaw), z)
+    return (
+        f'<geom name="{TAG_GEOM}" type="box" group="{TAG_GROUP}" contype="0" conaffinity="0" '
+        f'size="{_n(t, half_side, half_side)}" pos="{centre}" quat="{_quat(yaw)}" '
+        f'material="tag"/>'
+    )
+
+
+def scene_xml(scenario: Scenario, robot: Robot, params: SimParams) -> str:
+    """The scene's MJCF document; it includes :data:`ROBOT_FILE` and :data:`TAG_FILE`."""
+    obstacles = [g for i, o in enumerate(scenario.obstacles) for g in obstacle_xml(i, o)]
+    materials = "\n    ".join(
+        f'<material name="{name}" rgba="{rgba}" specular="0.1"/>'
+        for name, rgba in MATERIALS.items()
+    )
+    body = "\n    ".join(obstacles)
+    body_bit = robot_mjcf.BODY_BIT  # obstacles touch the robot's footprint body only
+    return f"""<mujoco model="{scenario.name}">
+  <include file="{ROBOT_FILE}"/>
+  <option timestep="{_n(params.physics_timestep_s)}" integrator="implicitfast"/>
+  <visual>
+    <global offwidth="{robot.camera_width_px}" offheight="{robot.camera_height_px}"/>
+    <quality shadowsize="0" offsamples="0"/>
+    <headlight {HEADLIGHT}/>
+  </visual>
+  <default>
+    <geom group="{OBSTACLE_GROUP}" contype="{body_bit}" conaffinity="{body_bit}"/>
+  </default>
+  <asset>
+    <texture name="tag" type="2d" file="{TAG_FILE}"/>
+    <material name="tag" texture="tag" specular="0" shininess="0"/>
+    <texture name="floor" type="2d" builtin="checker" width="64" height="64"
+             rgb1="0.62 0.62 0.6" rgb2="0.56 0.56 0.54"/>
+    <material name="floor" texture="floor" texrepeat="1 1" texuniform="true"/>
+    {materials}
+  </asset>
+  <worldbody>
+    <light {TOP_LIGHT} castshadow="false"/>
+    <geom name="{FLOOR_GEOM}" type="plane" size="0 0 0.5" material="floor" group="{FLOOR_GROUP}"
+          contype="{robot_mjcf.FLOOR_BIT}" conaffinity="{robot_mjcf.FLOOR_BIT}"/>
+    {body}
+    {tag_xml(scenario, params)}
+  </worldbody>
+</mujoco>
+"""
+
+
+def scene_assets(scenario: Scenario, robot: Robot, params: SimParams) -> dict[str, bytes]:
+    """The files the scene includes: the robot's MJCF and the tag's texture."""
+    ok, png = cv2.imencode(".png", tag_texture(scenario.target.id, params))
+    if not ok:
+        raise RuntimeError("cv2.imencode failed on the tag's texture")
+    return {
+        ROBOT_FILE: robot_mjcf.robot_xml(robot, params).encode(),
+        TAG_FILE: png.tobytes(),
+    }
+
+
+def build_model(scenario: Scenario, robot: Robot, params: SimParams) -> mujoco.MjModel:
+    """The compiled MuJoCo model of the scenario's world with the robot at the origin."""
+    return mujoco.MjModel.from_xml_string(
+        scene_xml(scenario, robot, params), assets=scene_assets(scenario, robot, params)
+    )
