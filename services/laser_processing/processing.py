@@ -1,0 +1,362 @@
+"""Laser processing (thesis §3.1, App. B ``LASER_PROCESSING``; SPEC §3.1): the spiral centre O_s
+on the nearest obstacle of one 2-D scan. Pure numpy functions of the ranges, no I/O.
+
+Frames: the robot frame has its origin at the base centre, x forward, y left, in metres. The
+laser sits ``laser_x_m`` ahead of the centre (``common/robot.toml``), facing forward; beam ``i``
+points at ``angle_min + i·angle_increment`` (rad).
+
+Where the seed code (App. B) is ambiguous or wrong, these choices hold, and the oracle in
+``tests/laser_processing/seed_port.py`` makes the same ones:
+
+- Clusters split where consecutive *kept* ranges jump (SPEC step 2). The seed compares each kept
+  beam with the raw beam before it, which may be a dropped one: it splits after every inf, too
+  far or too near beam and never after a NaN, so its clusters depend on how the driver encodes
+  "no return". Here a run of dropped beams splits nothing by itself; the ranges either side do.
+- Merging visits every pair of clusters once and is transitive (connected components). The
+  seed's loop pairs each cluster with itself (harmless) and is right only when the ids start at
+  1, as they do when a dropped beam precedes the first kept one; from 0 its lists are off by
+  one (IndexError with 3 clusters or more, no merge with 2). It then relabels pair by pair in
+  reverse order, which loses links: after (2, 3) relabels 3 as 2, (1, 3) finds no 3 left.
+- The nearest obstacle is every point with its merged label. The seed keeps one run of
+  consecutive indices, which after merging non-adjacent clusters holds other obstacles' points.
+- Ties as in the seed: the nearest obstacle is the one holding the *last* point at the smallest
+  distance (its ``==`` scan), O_c the *first* such point of it (its ``<`` scan), O_p an inside
+  projection only if strictly nearer than O_c, O_s the first nearest of O_c, O_b, O_p.
+- O_p leaves out only P_i == O_c; the seed leaves out every P_i with O_c's x coordinate.
+- O_c is searched from +inf; the seed starts from ``msg.range_max``, which a point up to
+  ``laser_x_m`` beyond it (in the robot frame) defeats, and then returns the first point.
+- The count is the number of obstacles after merging (SPEC step 7); the seed publishes the
+  number of range jumps.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from common import params
+from common.params import ParamError
+from common.robot import load_robot
+
+PARAMS_FILE = Path(__file__).with_name("params.toml")
+BARYCENTRES = ("local", "all")
+MARKER_NAMES = ("oc", "ob", "op", "os")
+# Bounding boxes only pre-filter the merge test: widen them so rounding never drops a pair.
+_BOX_SLACK = 1e-9
+CHUNK_POINTS = 16  # consecutive points under one bounding box in that pre-filter
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class LaserParams:
+    """See ``params.toml``."""
+
+    range_min_valid_m: float
+    range_max_valid_m: float
+    cluster_jump_m: float
+    merge_distance_m: float
+    barycentre_radius_m: float
+    barycentre: str
+
+    def check(self) -> None:
+        params.positive(self, "cluster_jump_m", "barycentre_radius_m")
+        if not self.merge_distance_m >= 0:
+            raise ParamError(
+                f"parameter 'merge_distance_m': expected >= 0, got {self.merge_distance_m!r}"
+            )
+        if not self.range_min_valid_m < self.range_max_valid_m:
+            raise ParamError(
+                "parameters 'range_min_valid_m', 'range_max_valid_m': expected min < max, got "
+                f"{self.range_min_valid_m!r}, {self.range_max_valid_m!r}"
+            )
+        if self.barycentre not in BARYCENTRES:
+            raise ParamError(
+                f"parameter 'barycentre': expected one of {', '.join(BARYCENTRES)}, "
+                f"got {self.barycentre!r}"
+            )
+
+
+def load_params(overrides: Iterable[str] = (), profile: str = "default") -> LaserParams:
+    return params.load(LaserParams, PARAMS_FILE, overrides, profile)
+
+
+@functools.cache
+def default_params() -> LaserParams:
+    """The shipped defaults, read once."""
+    return load_params()
+
+
+@functools.cache
+def default_laser_x_m() -> float:
+    """``laser_x_m`` of ``robot.toml``, read once."""
+    return load_robot().laser_x_m
+
+
+@dataclass(frozen=True, eq=False)
+class SpiralCenter:
+    """The points of §3.1 in the robot frame, (x, y) in metres, each None with no obstacle:
+    O_c the nearest point, O_b the barycentre, O_p the nearest projection, O_s the spiral
+    centre. ``obstacle_points`` (N, 2) are the nearest obstacle's, in beam order."""
+
+    oc: Point | None
+    ob: Point | None
+    op: Point | None
+    os: Point | None
+    n_obstacles: int
+    obstacle_points: np.ndarray = field(repr=False)
+
+    @property
+    def distance(self) -> float:
+        """d of O_s (m), NaN with no obstacle: ``NS/spiral/center``'s first value."""
+        return math.hypot(*self.os) if self.os is not None else math.nan
+
+    @property
+    def angle(self) -> float:
+        """θ of O_s (rad, anticlockwise from x), NaN with no obstacle: the second value."""
+        return math.atan2(self.os[1], self.os[0]) if self.os is not None else math.nan
+
+    @property
+    def points(self) -> tuple[Point | None, Point | None, Point | None, Point | None]:
+        """O_c, O_b, O_p, O_s, in the order of ``MARKER_NAMES``."""
+        return self.oc, self.ob, self.op, self.os
+
+    def markers(self) -> dict[str, Point | np.ndarray]:
+        """What ``NS/viz/<name>`` shows (SPEC §2): for each of ``MARKER_NAMES`` its (x, y), NaN
+        when absent, and under ``"obstacle"`` the obstacle's points (N, 2)."""
+        out: dict[str, Point | np.ndarray] = {
+            name: point if point is not None else (math.nan, math.nan)
+            for name, point in zip(MARKER_NAMES, self.points, strict=True)
+        }
+        out["obstacle"] = self.obstacle_points
+        return out
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+def no_center() -> SpiralCenter:
+    """No valid point: no centre and count 0 (§3.1 step 7)."""
+    return SpiralCenter(None, None, None, None, 0, _frozen(np.empty((0, 2))))
+
+
+def _ranges(ranges: npt.ArrayLike) -> np.ndarray:
+    try:
+        r = np.asarray(ranges, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"ranges: expected numbers ({exc})") from None
+    if r.ndim != 1:
+        raise ValueError(f"ranges: expected a 1-D array, got shape {r.shape}")
+    return r
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    return v
+
+
+def kept_beams(ranges: np.ndarray, p: LaserParams) -> np.ndarray:
+    """Indices of the beams with ``range_min_valid < r < range_max_valid``, finite (step 1)."""
+    keep = (ranges > p.range_min_valid_m) & (ranges < p.range_max_valid_m)
+    if not (math.isfinite(p.range_min_valid_m) and math.isfinite(p.range_max_valid_m)):
+        keep &= np.isfinite(ranges)  # finite bounds already drop NaN and inf
+    return keep.nonzero()[0]
+
+
+def cluster_labels(kept_ranges: np.ndarray, jump_m: float) -> np.ndarray:
+    """Cluster 0, 1 ... of each kept beam: a new one where the range jumps by >= ``jump_m``
+    from the previous kept beam (step 2)."""
+    labels = np.zeros(kept_ranges.size, dtype=np.intp)
+    np.cumsum(np.abs(kept_ranges[1:] - kept_ranges[:-1]) >= jump_m, out=labels[1:])
+    return labels
+
+
+def _segment_starts(labels: np.ndarray) -> np.ndarray:
+    """Index of the first point of each run of equal labels."""
+    starts = np.empty(labels.size, dtype=bool)
+    starts[0] = True
+    np.not_equal(labels[1:], labels[:-1], out=starts[1:])
+    return starts.nonzero()[0]
+
+
+def _components(adjacent: np.ndarray) -> np.ndarray:
+    """For each node of a symmetric boolean adjacency matrix, the smallest node it connects to
+    (the transitive closure by repeated squaring: log2(k) products of k × k)."""
+    reach = (adjacent | np.eye(adjacent.shape[0], dtype=bool)).astype(np.float32)
+    while True:
+        wider = ((reach @ reach) > 0).astype(np.float32)
+        if np.array_equal(wider, reach):
+            return np.argmax(reach > 0, axis=1)
+        reach = wider
+
+
+def _closest_d2(
+    x: np.ndarray,
+    y: np.ndarray,
+    a: np.ndarray,
+    a_size: np.ndarray,
+    b: np.ndarray,
+    b_size: np.ndarray,
+) -> np.ndarray:
+    """For each pair p of runs of points, ``a[p]`` to ``a[p] + a_size[p]`` and the same for
+    ``b``, the smallest squared distance between a point of one and a point of the other: all
+    the pairs' point pairs laid end to end in one array, no loop."""
+    counts = a_size * b_size
+    block = np.cumsum(counts) - counts  # where each pair's point pairs start
+    pair = np.repeat(np.arange(counts.size), counts)
+    k = np.arange(pair.size) - block[pair]
+    width = b_size[pair]
+    i = a[pair] + k // width
+    j = b[pair] + k % width
+    dx = x[i] - x[j]
+    dy = y[i] - y[j]
+    return np.minimum.reduceat(dx * dx + dy * dy, block)
+
+
+def _boxes_meet(
+    x: np.ndarray, y: np.ndarray, runs: np.ndarray, owner: np.ndarray, reach: float
+) -> np.ndarray:
+    """Pairs (a, b) of runs of points, ``runs`` their starts, with owner[a] < owner[b] (each
+    pair of different clusters once, owners growing with the runs) whose bounding boxes' gaps
+    along x and along y are both within ``reach``."""
+    x_lo, x_hi = np.minimum.reduceat(x, runs) - reach, np.maximum.reduceat(x, runs)
+    y_lo, y_hi = np.minimum.reduceat(y, runs) - reach, np.maximum.reduceat(y, runs)
+    meet = (x_lo[:, None] <= x_hi) & (x_lo <= x_hi[:, None])
+    meet &= (y_lo[:, None] <= y_hi) & (y_lo <= y_hi[:, None])
+    meet &= owner[:, None] < owner
+    return meet
+
+
+def merge_clusters(
+    x: np.ndarray, y: np.ndarray, labels: np.ndarray, merge_distance_m: float
+) -> tuple[np.ndarray, int]:
+    """The obstacle of each point, named by its smallest cluster label, and the number of
+    obstacles: clusters (labels 0 ... k-1, each contiguous) whose closest points are nearer than
+    ``merge_distance_m`` merge, every pair once, transitively (step 4).
+
+    Bounding boxes prune the work, first the clusters', then those of runs of ``CHUNK_POINTS``
+    consecutive points: distances are computed only between runs of different clusters whose
+    boxes come within the distance, so the cost is that of the clusters' borders, not of the
+    scan (the walls of a room, one cluster around the robot, have a box holding everything)."""
+    starts = _segment_starts(labels)
+    k = starts.size
+    if k == 1:
+        return labels, 1
+    reach = merge_distance_m * (1 + _BOX_SLACK) + _BOX_SLACK
+    if not _boxes_meet(x, y, starts, labels[starts], reach).any():  # no two clusters near
+        return labels, k
+    rank = np.arange(labels.size) - starts[labels]  # the point's index in its cluster
+    runs = (rank % CHUNK_POINTS == 0).nonzero()[0]
+    owner = labels[runs]
+    meet = _boxes_meet(x, y, runs, owner, reach)
+    ra, rb = meet.nonzero()
+    if ra.size == 0:
+        return labels, k
+    sizes = np.empty_like(runs)
+    sizes[:-1] = runs[1:] - runs[:-1]
+    sizes[-1] = labels.size - runs[-1]
+    d2 = _closest_d2(x, y, runs[ra], sizes[ra], runs[rb], sizes[rb])
+    # sqrt, as the seed compares the distance itself: the same verdict at the boundary
+    close = np.sqrt(d2) < merge_distance_m
+    if not close.any():
+        return labels, k
+    adjacent = np.zeros((k, k), dtype=bool)
+    adjacent[owner[ra[close]], owner[rb[close]]] = True
+    root = _components(adjacent | adjacent.T)
+    return root[labels], int(np.count_nonzero(root == np.arange(k)))
+
+
+def barycentre(
+    x: np.ndarray, y: np.ndarray, oc: Point, radius_m: float | None
+) -> tuple[float, float]:
+    """O_b: the mean of the points within ``radius_m`` of O_c (Leca et al. 2019, Fig. 13), or
+    of all the points when ``radius_m`` is None (the seed code) (step 6)."""
+    if radius_m is not None:
+        dx, dy = x - oc[0], y - oc[1]
+        within = np.sqrt(dx * dx + dy * dy) <= radius_m  # holds O_c itself
+        x, y = x[within], y[within]
+    return float(x.sum() / x.size), float(y.sum() / y.size)
+
+
+def nearest_projection(x: np.ndarray, y: np.ndarray, oc: Point, oc_distance: float) -> Point:
+    """O_p: the robot centre projected on each segment O_c–P_i; of the projections strictly
+    inside their segment, the nearest if nearer than O_c, else O_c (step 6, Fig. 12)."""
+    xo, yo = oc
+    vx, vy = x - xo, y - yo
+    den = vx * vx + vy * vy
+    num = -xo * vx - yo * vy
+    # t = num / den in (0, 1), without dividing: den = 0 (P_i == O_c) has num = 0, left out
+    inside = ((num > 0) & (num < den)).nonzero()[0]
+    if inside.size == 0:
+        return oc
+    t = num[inside] / den[inside]
+    px = xo + vx[inside] * t
+    py = yo + vy[inside] * t
+    dist = np.sqrt(px * px + py * py)
+    best = int(dist.argmin())
+    return (float(px[best]), float(py[best])) if dist[best] < oc_distance else oc
+
+
+def spiral_center(
+    ranges: npt.ArrayLike,
+    angle_min: float,
+    angle_increment: float,
+    params: LaserParams | None = None,
+    laser_x_m: float | None = None,
+) -> SpiralCenter:
+    """O_c, O_b, O_p and O_s on the nearest obstacle of one scan (§3.1 steps 1–7).
+
+    ``ranges`` (m) one per beam, NaN or inf where there is no return; ``angle_min`` and
+    ``angle_increment`` (rad) as in a LaserScan. ``params`` None takes ``params.toml``'s
+    defaults, ``laser_x_m`` None robot.toml's. Bad arguments raise ValueError naming them; any
+    ranges, NaN, inf, zero or negative, give a result (no centre when nothing is kept).
+    """
+    r = _ranges(ranges)
+    angle_min = _finite("angle_min", angle_min)
+    if not _finite("angle_increment", angle_increment) > 0:
+        raise ValueError(f"angle_increment: expected > 0, got {angle_increment!r}")
+    p = default_params() if params is None else params
+    laser_x = default_laser_x_m() if laser_x_m is None else _finite("laser_x_m", laser_x_m)
+
+    beams = kept_beams(r, p)
+    if beams.size == 0:
+        return no_center()
+    kept = r[beams]
+    labels = cluster_labels(kept, p.cluster_jump_m)
+    theta = beams * angle_increment + angle_min  # the seed's increment·i + angle_min
+    x = kept * np.cos(theta) + laser_x  # step 3
+    y = kept * np.sin(theta)
+    obstacle, n_obstacles = merge_clusters(x, y, labels, p.merge_distance_m)
+
+    dist = np.sqrt(x * x + y * y)
+    last_nearest = dist.size - 1 - int(dist[::-1].argmin())  # step 5
+    members = (obstacle == obstacle[last_nearest]).nonzero()[0]
+    ox, oy, od = x[members], y[members], dist[members]
+
+    i = int(od.argmin())  # step 6
+    oc = (float(ox[i]), float(oy[i]))
+    radius = p.barycentre_radius_m if p.barycentre == "local" else None
+    ob = barycentre(ox, oy, oc, radius)
+    op = nearest_projection(ox, oy, oc, float(od[i]))
+    os_ = min((oc, ob, op), key=_norm)  # the first of equals, as the seed's strict <
+    points = np.empty((members.size, 2))
+    points[:, 0], points[:, 1] = ox, oy
+    return SpiralCenter(oc, ob, op, os_, n_obstacles, _frozen(points))
+
+
+def _norm(point: Point) -> float:
+    """Distance (m) from the robot centre, computed as the seed does."""
+    return math.sqrt(point[0] ** 2 + point[1] ** 2)

@@ -1,0 +1,53 @@
+"""The shipped parameter file: every default once, and the seed's values (SPEC §3)."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import pytest
+
+from common.params import ParamError
+from common.robot import load_robot
+from services.laser_processing.processing import PARAMS_FILE, LaserParams, load_params
+
+from . import seed_port
+
+
+def test_shipped_file_has_exactly_the_dataclass_fields():
+    with PARAMS_FILE.open("rb") as f:
+        raw = tomllib.load(f)
+    raw.pop("profile", None)
+    assert set(raw) == {f.name for f in dataclasses.fields(LaserParams)}
+    assert isinstance(load_params(), LaserParams)
+
+
+def test_defaults_are_the_seeds_values():
+    p = load_params()
+    assert p.range_min_valid_m == seed_port.RANGE_MIN_VALID_M
+    assert p.range_max_valid_m == seed_port.RANGE_MAX_VALID_M
+    assert p.cluster_jump_m == seed_port.PC_THRESHOLD_M
+    assert p.merge_distance_m == seed_port.MERGE_THRESHOLD_M
+    assert p.barycentre_radius_m == 2 * 0.75  # 2·d*, d* the spiral's default (SPEC §3.2)
+    assert p.barycentre == "local"
+    assert load_robot().laser_x_m == seed_port.LASER_X_M
+
+
+def test_thesis_profile_takes_the_seed_codes_barycentre():
+    assert load_params(profile="thesis").barycentre == "all"
+
+
+@pytest.mark.parametrize(
+    ("override", "name"),
+    [
+        ("barycentre=middle", "barycentre"),
+        ("cluster_jump_m=0", "cluster_jump_m"),
+        ("barycentre_radius_m=-1", "barycentre_radius_m"),
+        ("merge_distance_m=-0.1", "merge_distance_m"),
+        ("range_max_valid_m=0.1", "range_max_valid_m"),
+        ("jump=0.2", "jump"),
+    ],
+)
+def test_bad_values_are_refused_by_name(override, name):
+    with pytest.raises(ParamError, match=name):
+        load_params([override])
