@@ -23,12 +23,14 @@ class SimParams:
     wheel_width_m: float
     wheel_mass_kg: float
     wheel_friction: float
+    wheel_armature_kgm2: float
+    wheel_timeconst_s: float
     wheel_kv: float
     wheel_max_torque_nm: float
     caster_radius_m: float
     caster_offset_m: float
+    caster_timeconst_s: float
     base_clearance_m: float
-    contact_timeconst_s: float
     head_mass_kg: float
     head_size_m: list[float]
     head_kp: float
@@ -50,7 +52,9 @@ class SimParams:
             "wheel_max_torque_nm",
             "caster_radius_m",
             "caster_offset_m",
-            "contact_timeconst_s",
+            "wheel_armature_kgm2",
+            "wheel_timeconst_s",
+            "caster_timeconst_s",
             "head_mass_kg",
             "head_kp",
             "tag_margin_cells",

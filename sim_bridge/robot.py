@@ -63,7 +63,7 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
     w, h = robot.camera_width_px, robot.camera_height_px
     hx, hy, hz = (s / 2 for s in params.head_size_m)
     torque = params.wheel_max_torque_nm
-    stiff = _n(params.contact_timeconst_s, 1.0)  # critically damped
+    stiff = _n(params.wheel_timeconst_s, 1.0)  # critically damped
     return f"""<mujoco model="tiago_like">
   <!-- Numbers from common/robot.toml (R) and sim_bridge/params.toml (P). -->
   <compiler angle="radian" autolimits="true"/>
@@ -77,7 +77,8 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
         <geom type="cylinder" contype="{BODY_BIT}" conaffinity="{BODY_BIT}" rgba="0.75 0.75 0.8 1"/>
       </default>
       <default class="wheel">
-        <joint type="hinge" axis="0 1 0"/>
+        <!-- P wheel_armature_kgm2 -->
+        <joint type="hinge" axis="0 1 0" armature="{_n(params.wheel_armature_kgm2)}"/>
         <!-- R wheel_radius_m; P wheel_width_m, wheel_mass_kg, wheel_friction. The wheel touches
              the floor as a sphere of its radius: one contact point under the wheel's centre
              (a cylinder's rim makes two, 4 cm apart, which scrub when the base turns). -->
@@ -92,9 +93,10 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
         <velocity kv="{_n(params.wheel_kv)}" forcerange="{_n(-torque, torque)}"/>
       </default>
       <default class="caster">
-        <!-- frictionless (condim 1, and priority so the floor's friction does not apply) -->
+        <!-- frictionless (condim 1, and priority so the floor's friction does not apply); P
+             caster_timeconst_s: softer than the wheels, so the wheels carry the weight -->
         <geom type="sphere" size="{_n(params.caster_radius_m)}" condim="1" priority="1"
-              solref="{stiff}"
+              solref="{_n(params.caster_timeconst_s, 1.0)}"
               contype="{FLOOR_BIT}" conaffinity="{FLOOR_BIT}" rgba="0.2 0.2 0.2 1"/>
       </default>
       <default class="head">

@@ -31,9 +31,11 @@ def _scenario_of(
     obstacles: list[dict[str, Any]] | None = None,
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
     head_deg: float = 0.0,
+    target: dict[str, Any] | None = None,
 ) -> Scenario:
-    """A scenario made in code: the catalogue's tag, the given robot start and obstacles."""
-    data = {
+    """A scenario made in code: the catalogue's tag (or ``target``'s fields instead), the given
+    robot start and obstacles."""
+    data: dict[str, Any] = {
         "name": "test",
         "timeout_s": 60.0,
         "robot": {"pose": list(pose), "head_deg": head_deg},
@@ -46,12 +48,13 @@ def _scenario_of(
         },
         "obstacles": obstacles or [],
     }
+    data["target"].update(target or {})
     return parse_scenario(data, "<test>")
 
 
 @pytest.fixture(scope="session")
 def scenario_of() -> Any:
-    """``scenario_of(obstacles, pose, head_deg)``: a scenario made in code."""
+    """``scenario_of(obstacles, pose, head_deg, target)``: a scenario made in code."""
     return _scenario_of
 
 
