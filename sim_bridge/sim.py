@@ -137,13 +137,17 @@ class Simulation:
 
     def step(self) -> Tick:
         """Advance one control tick and return the messages due at the new time."""
+        self.advance()
+        return self.sample()
+
+    def advance(self) -> None:
+        """Advance one control tick (commands applied, physics stepped), sampling nothing."""
         dt = self.params.control_period_s
         self.data.ctrl[self._wheels] = self._base.update(self.time_s, dt)
         self.data.ctrl[self._pan] = self._head.update(dt)
         for _ in range(self.params.substeps):
             mujoco.mj_step(self.model, self.data)
         self._tick += 1
-        return self.sample()
 
     def sample(self) -> Tick:
         """The messages due at the current tick (at tick 0: every sensor)."""
