@@ -96,6 +96,7 @@ def bench(n_calls: int = 1000) -> dict[str, Any]:
                 robot.laser_range_max_m,
                 params.barycentre,
                 params.barycentre_radius_m,
+                params.split_at_dropouts,
             ),
             max(1, math.ceil(n_calls / SEED_CALL_FRACTION)),
         )

@@ -8,10 +8,15 @@ points at ``angle_min + i·angle_increment`` (rad).
 Where the seed code (App. B) is ambiguous or wrong, these choices hold, and the oracle in
 ``tests/laser_processing/seed_port.py`` makes the same ones:
 
-- Clusters split where consecutive *kept* ranges jump (SPEC step 2). The seed compares each kept
-  beam with the raw beam before it, which may be a dropped one: it splits after every inf, too
-  far or too near beam and never after a NaN, so its clusters depend on how the driver encodes
-  "no return". Here a run of dropped beams splits nothing by itself; the ranges either side do.
+- Clusters split where consecutive *kept* ranges jump (SPEC step 2) and, with
+  ``split_at_dropouts`` (the default), also where one or more beams were dropped between two
+  kept ones. The seed compares each kept beam with the raw beam before it, which may be a
+  dropped one: it splits after every inf, too far or negative beam (after a too near one unless
+  within the jump), never after a NaN, so its clusters depend on how the driver encodes "no
+  return". Splitting at every dropout keeps the seed's split after an inf without that
+  dependence; without it, two objects at similar ranges with nothing between them are one
+  obstacle whose O_s can lie in the empty gap. Merging (step 4) rejoins the pieces that lie
+  nearer than ``merge_distance_m``, as those of one object cut by a dropout do.
 - Merging visits every pair of clusters once and is transitive (connected components). The
   seed's loop pairs each cluster with itself (harmless) and is right only when the ids start at
   1, as they do when a dropped beam precedes the first kept one; from 0 its lists are off by
@@ -61,6 +66,7 @@ class LaserParams:
     range_min_valid_m: float
     range_max_valid_m: float
     cluster_jump_m: float
+    split_at_dropouts: bool
     merge_distance_m: float
     barycentre_radius_m: float
     barycentre: str
@@ -176,11 +182,17 @@ def kept_beams(ranges: np.ndarray, p: LaserParams) -> np.ndarray:
     return keep.nonzero()[0]
 
 
-def cluster_labels(kept_ranges: np.ndarray, jump_m: float) -> np.ndarray:
-    """Cluster 0, 1 ... of each kept beam: a new one where the range jumps by >= ``jump_m``
-    from the previous kept beam (step 2)."""
+def cluster_labels(
+    beams: np.ndarray, kept_ranges: np.ndarray, jump_m: float, split_at_dropouts: bool
+) -> np.ndarray:
+    """Cluster 0, 1 ... of each kept beam (``beams`` their indices in the scan, increasing): a
+    new one where the range jumps by >= ``jump_m`` from the previous kept beam (step 2) and,
+    with ``split_at_dropouts``, where beams were dropped between the two (index gap > 1)."""
+    breaks = np.abs(kept_ranges[1:] - kept_ranges[:-1]) >= jump_m
+    if split_at_dropouts:
+        breaks |= beams[1:] - beams[:-1] > 1
     labels = np.zeros(kept_ranges.size, dtype=np.intp)
-    np.cumsum(np.abs(kept_ranges[1:] - kept_ranges[:-1]) >= jump_m, out=labels[1:])
+    np.cumsum(breaks, out=labels[1:])
     return labels
 
 
@@ -335,7 +347,7 @@ def spiral_center(
     if beams.size == 0:
         return no_center()
     kept = r[beams]
-    labels = cluster_labels(kept, p.cluster_jump_m)
+    labels = cluster_labels(beams, kept, p.cluster_jump_m, p.split_at_dropouts)
     theta = beams * angle_increment + angle_min  # the seed's increment·i + angle_min
     x = kept * np.cos(theta) + laser_x  # step 3
     y = kept * np.sin(theta)

@@ -7,7 +7,8 @@ threshold 0.15 m, the merge threshold 1.0 m, the loops of ``callback_laser``, ``
 ``CHANGE`` where it is made, are the ones ``services/laser_processing/processing.py`` makes (its
 docstring gives the reasons):
 
-1. clusters split on consecutive *kept* ranges (SPEC §3.1 step 2), so ids start at 0;
+1. clusters split where consecutive *kept* ranges jump (SPEC §3.1 step 2) and, with
+   ``split_at_dropouts``, also where beams were dropped between two kept ones; ids start at 0;
 2. merging visits every pair of distinct clusters once and relabels transitively;
 3. the nearest obstacle is every point carrying its id, not one run of indices;
 4. ``calculate_Oc`` starts from +inf, not from ``msg.range_max``;
@@ -46,9 +47,15 @@ class Scan(NamedTuple):
 
 
 class StaticObst:  # the seed's staticObst_class, its publishers and its print("Laser") left out
-    def __init__(self, barycentre: str = "all", barycentre_radius: float = 1.5) -> None:
+    def __init__(
+        self,
+        barycentre: str = "all",
+        barycentre_radius: float = 1.5,
+        split_at_dropouts: bool = True,
+    ) -> None:
         self.barycentre = barycentre
         self.barycentreRadius = barycentre_radius
+        self.splitAtDropouts = split_at_dropouts
         # Threshold used to cluster point clouds
         self.pcThreshold = PC_THRESHOLD_M
         # Threshold to merge the obstacles
@@ -77,17 +84,26 @@ class StaticObst:  # the seed's staticObst_class, its publishers and its print("
         Ylist = []
         Dlist = []
         Tlist = []
-        # CHANGE 1: the seed compares msg.ranges[i-1], the previous RAW beam (possibly a dropped
-        # inf, too near or NaN one); SPEC §3.1 step 2 compares consecutive KEPT ranges.
+        # CHANGE 1: the seed tests abs(msg.ranges[i-1] - msg.ranges[i]) >= pcThreshold (for
+        # i != 0), i-1 the previous RAW beam, possibly a dropped one: it splits after an inf, too
+        # far or negative beam (after a too near one unless within the threshold) and never
+        # after a NaN. The port compares with the previous KEPT range (SPEC §3.1 step 2) and,
+        # with splitAtDropouts, also splits where that kept beam is not i-1 (one or more beams
+        # dropped between): the seed's split after an inf, whatever encodes "no return".
         previous = None
+        previousIndex = 0
         # For each point of the laser scan
         for i in range(self.size):
             # To not take into account the robot points and infinity
             if msg.ranges[i] > RANGE_MIN_VALID_M and msg.ranges[i] < RANGE_MAX_VALID_M:
                 # Count the number of obstacles based on a distance criteria
-                if previous is not None and abs(previous - msg.ranges[i]) >= self.pcThreshold:
+                if previous is not None and (
+                    abs(previous - msg.ranges[i]) >= self.pcThreshold
+                    or (self.splitAtDropouts and i - previousIndex > 1)
+                ):
                     self.numberOfObstacle += 1
                 previous = msg.ranges[i]
+                previousIndex = i
                 # Allocate the obstacle number to the point
                 self.pointsIdentifiers.append(self.numberOfObstacle)
                 # Polar angle in the laser frame
@@ -393,10 +409,11 @@ def seed_spiral_center(
     range_max: float = 10.0,
     barycentre: str = "all",
     barycentre_radius: float = 1.5,
+    split_at_dropouts: bool = True,
 ) -> dict[str, Any]:
     """One scan through the port: ``oc``, ``ob``, ``op``, ``os`` as (x, y) or None,
     ``n_obstacles`` and ``obstacle_points`` (a list of (x, y)), as the vectorised result."""
-    node = StaticObst(barycentre, barycentre_radius)
+    node = StaticObst(barycentre, barycentre_radius, split_at_dropouts)
     node.callback_laser(Scan([float(r) for r in ranges], angle_min, angle_increment, range_max))
     return {
         "oc": _point(node.oc),

@@ -1,6 +1,6 @@
 """The vectorised laser processing against the oracle, a literal port of the seed's loops
 (``seed_port.py``): the same points within 1e-9 m and the same count, on the thesis' scenes and
-on random ones with dropouts."""
+on random ones with dropouts, for each barycentre and each setting of ``split_at_dropouts``."""
 
 from __future__ import annotations
 
@@ -34,8 +34,8 @@ def assert_same(ours: SpiralCenter, seed: dict) -> None:
     np.testing.assert_allclose(ours.obstacle_points, expected, rtol=0, atol=TOLERANCE_M)
 
 
-def compare(ranges: np.ndarray, barycentre: str) -> SpiralCenter:
-    params = replace(load_params(), barycentre=barycentre)
+def compare(ranges: np.ndarray, barycentre: str, split_at_dropouts: bool = True) -> SpiralCenter:
+    params = replace(load_params(), barycentre=barycentre, split_at_dropouts=split_at_dropouts)
     ours = spiral_center(ranges, LASER.angle_min, LASER.angle_increment, params)
     seed = seed_spiral_center(
         ranges,
@@ -44,6 +44,7 @@ def compare(ranges: np.ndarray, barycentre: str) -> SpiralCenter:
         LASER.range_max,
         barycentre=barycentre,
         barycentre_radius=params.barycentre_radius_m,
+        split_at_dropouts=split_at_dropouts,
     )
     assert_same(ours, seed)
     return ours
@@ -64,14 +65,16 @@ SCENES = {
         box((3.4, -1.2), (0.5, 0.5), -10.0),
     ],
     "grazing_wall": [Segment((0.5, -5.0), (0.5, 5.0))],  # many one-beam clusters at its ends
+    "cylinders_3m_apart": [Circle((2.0, 1.5), 0.2), Circle((2.1, -1.5), 0.2)],  # inf between
     "empty": [],
 }
 
 
+@pytest.mark.parametrize("split_at_dropouts", [True, False], ids=["split", "nosplit"])
 @pytest.mark.parametrize("barycentre", ["local", "all"])
 @pytest.mark.parametrize("scene", SCENES.values(), ids=SCENES.keys())
-def test_scenes_match_the_seed(scene, barycentre):
-    compare(scan(scene), barycentre)
+def test_scenes_match_the_seed(scene, barycentre, split_at_dropouts):
+    compare(scan(scene), barycentre, split_at_dropouts)
 
 
 def test_non_adjacent_merge_matches_the_seed():
@@ -80,7 +83,8 @@ def test_non_adjacent_merge_matches_the_seed():
     ranges[320:325] = 1.0
     ranges[330:335] = 6.0
     ranges[340:345] = 1.0
-    compare(ranges, "local")
+    compare(ranges, "local", split_at_dropouts=False)
+    compare(ranges, "local", split_at_dropouts=True)
 
 
 def _point(draw, near: float, far: float) -> tuple[float, float]:
@@ -120,9 +124,14 @@ def scans(draw) -> np.ndarray:
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(ranges=scans(), barycentre=st.sampled_from(["local", "all"]))
-def test_random_scans_match_the_seed(ranges, barycentre):
-    ours = compare(ranges, barycentre)
+@given(
+    ranges=scans(),
+    barycentre=st.sampled_from(["local", "all"]),
+    split_at_dropouts=st.booleans(),
+)
+def test_random_scans_match_the_seed(ranges, barycentre, split_at_dropouts):
+    ours = compare(ranges, barycentre, split_at_dropouts)
+    event(f"split_at_dropouts: {split_at_dropouts}")
     event(f"obstacles: {min(ours.n_obstacles, 3)}{'+' if ours.n_obstacles >= 3 else ''}")
     if ours.os is not None:
         event("O_s: " + next(n for n in ("oc", "ob", "op") if getattr(ours, n) == ours.os))

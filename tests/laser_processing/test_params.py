@@ -27,14 +27,19 @@ def test_defaults_are_the_seeds_values():
     assert p.range_min_valid_m == seed_port.RANGE_MIN_VALID_M
     assert p.range_max_valid_m == seed_port.RANGE_MAX_VALID_M
     assert p.cluster_jump_m == seed_port.PC_THRESHOLD_M
+    assert p.split_at_dropouts is True  # the seed splits after an inf return
     assert p.merge_distance_m == seed_port.MERGE_THRESHOLD_M
     assert p.barycentre_radius_m == 2 * 0.75  # 2·d*, d* the spiral's default (SPEC §3.2)
     assert p.barycentre == "local"
     assert load_robot().laser_x_m == seed_port.LASER_X_M
 
 
-def test_thesis_profile_takes_the_seed_codes_barycentre():
-    assert load_params(profile="thesis").barycentre == "all"
+def test_thesis_profile_is_spec_3_1_exactly():
+    """SPEC §3.1 defines O_b as the local barycentre; the thesis profile is its laws and
+    parameters exactly, so it changes nothing here."""
+    with PARAMS_FILE.open("rb") as f:
+        assert "profile" not in tomllib.load(f)
+    assert load_params(profile="thesis") == load_params()
 
 
 @pytest.mark.parametrize(
@@ -42,6 +47,7 @@ def test_thesis_profile_takes_the_seed_codes_barycentre():
     [
         ("barycentre=middle", "barycentre"),
         ("cluster_jump_m=0", "cluster_jump_m"),
+        ("split_at_dropouts=1", "split_at_dropouts"),
         ("barycentre_radius_m=-1", "barycentre_radius_m"),
         ("merge_distance_m=-0.1", "merge_distance_m"),
         ("range_max_valid_m=0.1", "range_max_valid_m"),

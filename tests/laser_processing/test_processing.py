@@ -168,15 +168,20 @@ def test_count_is_of_obstacles_after_merging():
     assert centre_of(CLOSE_APART).n_obstacles == 1
 
 
-def test_a_run_of_dropped_beams_does_not_split_a_cluster():
-    """SPEC §3.1 step 2, followed as written: clusters split only where consecutive kept
-    ranges jump. Two cylinders 3 m apart at the same range with nothing behind them (inf
-    between) are one cluster, hence one obstacle; the seed, comparing with the raw inf beam
-    before, would split them."""
-    apart = [Circle((2.0, 1.5), 0.2), Circle((2.0, -1.5), 0.2)]
-    c = centre_of(apart)
-    assert c.n_obstacles == 1
-    assert abs(c.os[1]) < 1.0  # across the empty gap
+def test_objects_with_only_dropped_beams_between_them_are_apart():
+    """Two cylinders 3 m apart at similar ranges with nothing behind them (inf between): with
+    ``split_at_dropouts`` (the default) they are 2 obstacles and O_s is on the nearer one's
+    surface. Without it no kept range jumps between them (SPEC §3.1 step 2 as written): one
+    obstacle, and O_s lies in the empty gap."""
+    near, far = Circle((2.0, 1.5), 0.2), Circle((2.1, -1.5), 0.2)
+    c = centre_of([near, far])
+    assert c.n_obstacles == 2
+    assert abs(gap(c.os, near.center) - near.radius) < 1e-9
+    assert np.all(np.hypot(*(c.obstacle_points - near.center).T) < near.radius + 1e-9)
+    joined = centre_of([near, far], load_params(["split_at_dropouts=false"]))
+    assert joined.n_obstacles == 1
+    assert gap(joined.os, near.center) > near.radius + 0.5
+    assert gap(joined.os, far.center) > far.radius + 0.5
 
 
 def test_nearest_obstacle_is_the_one_holding_the_nearest_point():
@@ -251,17 +256,29 @@ def test_kept_beams_window_is_open_and_drops_non_finite():
     assert kept_beams(r, p).tolist() == [1, 3, 7]
 
 
-def test_clusters_split_on_jumps_between_kept_ranges():
-    """Step 2: dropped beams between two kept ones split nothing by themselves (the seed
-    compares with the raw previous beam and would split after the inf, not after the NaN)."""
+@pytest.mark.parametrize(
+    ("split_at_dropouts", "expected"),
+    [(True, [0, 0, 1, 2, 3, 3, 4]), (False, [0, 0, 0, 0, 1, 1, 1])],
+    ids=["split", "nosplit"],
+)
+def test_clusters_split_on_jumps_between_kept_ranges(split_at_dropouts, expected):
+    """Step 2: a jump between kept ranges splits; so, with ``split_at_dropouts``, does any run
+    of dropped beams (inf, NaN, too near) between two kept ones. Without it dropped beams split
+    nothing by themselves."""
     p = load_params()
     r = np.array([2.0, 2.1, np.inf, 2.2, np.nan, 2.3, 2.5, 2.6, 0.0, 2.7])
-    kept = r[kept_beams(r, p)]
-    assert cluster_labels(kept, p.cluster_jump_m).tolist() == [0, 0, 0, 0, 1, 1, 1]
+    beams = kept_beams(r, p)
+    labels = cluster_labels(beams, r[beams], p.cluster_jump_m, split_at_dropouts)
+    assert labels.tolist() == expected
 
 
 def test_clusters_split_exactly_at_the_threshold():
-    assert cluster_labels(np.array([1.0, 1.25, 1.5]), 0.25).tolist() == [0, 1, 2]
+    labels = cluster_labels(np.arange(3), np.array([1.0, 1.25, 1.5]), 0.25, True)
+    assert labels.tolist() == [0, 1, 2]
+
+
+def test_a_lone_kept_beam_is_one_cluster():
+    assert cluster_labels(np.array([7]), np.array([2.0]), 0.15, True).tolist() == [0]
 
 
 def test_a_cluster_beside_another_behind_splits_and_merges_back():
