@@ -32,6 +32,7 @@ from services.detector.detection import (
     make_detector,
     to_gray,
 )
+from sim_bridge import robot as robot_mjcf
 from sim_bridge.params import load_sim_params
 from sim_bridge.scenario import ScenarioError, load_scenario
 from sim_bridge.sim import Simulation
@@ -111,7 +112,7 @@ def draw_tag(ax: Axes, sim: Simulation) -> None:
 def laser_points(sim: Simulation) -> np.ndarray:
     """The (N, 2) world points of the start scan's returns."""
     distance, _ = sim.laser_hits()
-    site = sim.model.site("base_laser_link").id
+    site = sim.model.site(robot_mjcf.LASER_SITE).id
     r = sim.robot
     angles = r.laser_angle_min_rad + r.laser_angle_increment_rad * np.arange(r.laser_beams)
     hit = np.isfinite(distance)

@@ -64,15 +64,12 @@ class Truth:
 
     def contacts(self, data: mujoco.MjData) -> list[str]:
         """The names of the non-floor geoms touching the robot, sorted."""
-        names = set()
-        for contact in data.contact[: data.ncon]:
-            g1, g2 = contact.geom
-            if self._robot_geom[g1] == self._robot_geom[g2]:
-                continue
-            other = g2 if self._robot_geom[g1] else g1
-            if other != self._floor:
-                names.add(self._model.geom(other).name)
-        return sorted(names)
+        pairs = data.contact.geom[: data.ncon]
+        robot = self._robot_geom[pairs]
+        mixed = robot[:, 0] != robot[:, 1]
+        others = np.where(robot[mixed, 0], pairs[mixed, 1], pairs[mixed, 0])
+        others = np.unique(others[others != self._floor])
+        return sorted(self._model.geom(int(g)).name for g in others)
 
     def clearance(self, data: mujoco.MjData) -> float:
         """Distance (m) from the footprint body to the nearest obstacle surface."""
