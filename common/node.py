@@ -7,7 +7,8 @@ and needs no locks. A payload that does not decode is dropped, counted and logge
 
 A service is ``build(node, params, args)``: it declares handlers with :meth:`Node.on`, outputs
 with :meth:`Node.publisher` and its computation with :meth:`Node.trigger`; :func:`run_service`
-parses the flags, loads the parameters and spins until SIGINT or SIGTERM.
+parses the flags, loads the parameters and spins until SIGINT or SIGTERM. A service that drives
+time itself (the sim) returns its own loop from ``build``, which calls :meth:`Node.dispatch`.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import zenoh
 
@@ -44,7 +45,6 @@ from common.topics import (
 
 log = logging.getLogger(__name__)
 
-P = TypeVar("P")
 CLOCK_MODES = ("realtime", "lockstep")
 DROP_BURST_GAP_S = 1.0  # drops closer together than this are one burst, logged once
 
@@ -349,9 +349,20 @@ class Node:
         """Dispatch handlers and timers until ``stop`` is set."""
         self.announce()
         while not stop.is_set():
-            timeout = 0.1
+            self.dispatch(time.monotonic() + 0.1, stop.is_set)
+
+    def dispatch(self, until: float, done: Callable[[], bool] | None = None) -> bool:
+        """Dispatch handlers and timers until the monotonic time ``until``, or until ``done()``
+        holds after an event; returns whether ``done()`` held."""
+        while True:
+            if done is not None and done():
+                return True
+            now = time.monotonic()
+            if now >= until:
+                return False
+            timeout = until - now
             if self._timers:
-                timeout = min(timeout, max(0.0, self._timers[0].due - time.monotonic()))
+                timeout = min(timeout, max(0.0, self._timers[0].due - now))
             try:
                 event = self._events.get(timeout=timeout)
             except queue.Empty:
@@ -425,43 +436,62 @@ def configure_logging(level: str, name: str) -> None:
     )
 
 
-def run_service(
-    name: str,
-    description: str,
-    params_cls: type[P],
-    params_file: Path,
-    build: Callable[[Node, P, argparse.Namespace], None],
-    argv: Iterable[str] | None = None,
-    add_args: Callable[[argparse.ArgumentParser], None] | None = None,
-) -> int:
-    """Parse the flags, load the parameters, open the session, wire the service, spin."""
-    parser = service_parser(name, description)
-    if add_args is not None:
-        add_args(parser)
-    args = parser.parse_args(None if argv is None else list(argv))
-    configure_logging(args.log_level, name)
+@dataclass(frozen=True)
+class Service:
+    """A service's description: what :func:`run_service` needs to run it, alone or composed."""
+
+    name: str
+    description: str
+    params_cls: type
+    params_file: Path
+    build: Callable[[Node, Any, argparse.Namespace], Callable[[threading.Event], None] | None]
+    add_args: Callable[[argparse.ArgumentParser], None] | None = None
+
+    def parser(self) -> argparse.ArgumentParser:
+        parser = service_parser(self.name, self.description)
+        if self.add_args is not None:
+            self.add_args(parser)
+        return parser
+
+    def load_params(self, args: argparse.Namespace) -> Any:
+        return params_mod.load(self.params_cls, self.params_file, args.overrides, args.profile)
+
+    def node_info(self, args: argparse.Namespace, params: Any) -> dict[str, Any]:
+        return {"profile": args.profile, "params": params_mod.as_dict(params)}
+
+
+def run_service(service: Service, argv: Iterable[str] | None = None) -> int:
+    """Parse the flags, load the parameters, open the session, wire the service, spin until
+    SIGINT or SIGTERM. A bad flag, parameter or input file exits with status 2 and a message
+    naming it."""
+    args = service.parser().parse_args(None if argv is None else list(argv))
+    configure_logging(args.log_level, service.name)
     try:
         check_namespace(args.namespace)
-        params = params_mod.load(params_cls, params_file, args.overrides, args.profile)
+        params = service.load_params(args)
     except (params_mod.ParamError, ValueError) as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
+        print(f"{service.name}: {exc}", file=sys.stderr)
         return 2
     stop = install_stop_handlers()
     with zenoh.open(zenoh_config(args)) as session:
         node = Node(
-            name,
-            session,
-            args.namespace,
-            args.clock,
-            info={"profile": args.profile, "params": params_mod.as_dict(params)},
+            service.name, session, args.namespace, args.clock, info=service.node_info(args, params)
         )
         try:
-            build(node, params, args)
-        except (params_mod.ParamError, ValueError, FileNotFoundError) as exc:
-            print(f"{name}: {exc}", file=sys.stderr)
+            loop = service.build(node, params, args)
+        except (params_mod.ParamError, ValueError, OSError) as exc:
+            print(f"{service.name}: {exc}", file=sys.stderr)
             node.close()
             return 2
-        log.info("%s ready on %s (%s clock)", name, args.namespace, args.clock)
-        node.spin(stop)
-        node.close()
+        log.info("%s ready on %s (%s clock)", service.name, args.namespace, args.clock)
+        try:
+            if loop is None:
+                node.spin(stop)
+            else:
+                loop(stop)
+        except RuntimeError as exc:
+            print(f"{service.name}: {exc}", file=sys.stderr)
+            return 1
+        finally:
+            node.close()
     return 0

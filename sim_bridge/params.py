@@ -39,6 +39,8 @@ class SimParams:
     tag_cell_px: int
     tag_thickness_m: float
     clearance_max_m: float
+    lockstep_deadline_s: float
+    await_timeout_s: float
 
     def check(self) -> None:
         params.positive(
@@ -61,6 +63,8 @@ class SimParams:
             "tag_cell_px",
             "tag_thickness_m",
             "clearance_max_m",
+            "lockstep_deadline_s",
+            "await_timeout_s",
         )
         if self.laser_noise_std_m < 0 or self.head_kv < 0 or self.base_clearance_m < 0:
             raise params.ParamError(

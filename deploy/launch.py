@@ -1,0 +1,147 @@
+"""Starting the pipeline on this machine: a Zenoh router hosted in this Python process, and every
+service as its own OS process connected to it as a client; stopping them all, on any exit.
+
+The router and the clients set their endpoints explicitly and turn multicast scouting off, so
+parallel pipelines (tests, suites) on one machine never hear each other (SPEC §8).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import zenoh
+
+log = logging.getLogger(__name__)
+
+STOP_GRACE_S = 5.0
+LOOPBACK = "127.0.0.1"
+
+
+def free_port() -> int:
+    """A TCP port free on loopback now (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((LOOPBACK, 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int, host: str = LOOPBACK) -> str:
+    return f"tcp/{host}:{port}"
+
+
+def router_config(listen: str) -> zenoh.Config:
+    """A router listening only on ``listen``, without multicast scouting."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("router"))
+    conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+def client_config(connect: str) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("client"))
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+def service_command(
+    name: str,
+    connect: str,
+    namespace: str,
+    clock: str,
+    profile: str,
+    overrides: Sequence[str] = (),
+    extra: Sequence[str] = (),
+) -> list[str]:
+    """The command line of service ``name`` as a client of the router at ``connect``."""
+    command = [
+        sys.executable,
+        "-m",
+        "deploy.services",
+        name,
+        "--namespace",
+        namespace,
+        "--clock",
+        clock,
+        "--profile",
+        profile,
+        "--mode",
+        "client",
+        "--connect",
+        connect,
+    ]
+    for override in overrides:
+        command += ["--set", override]
+    return command + list(extra)
+
+
+@dataclass
+class Processes:
+    """The services' OS processes, each logging to ``log_dir/NAME.log``."""
+
+    log_dir: Path
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    _logs: list[IO[bytes]] = field(default_factory=list)
+
+    def start(
+        self, name: str, command: Sequence[str], env: Mapping[str, str] | None = None
+    ) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log_file = (self.log_dir / f"{name}.log").open("wb")
+        self._logs.append(log_file)
+        self.procs[name] = subprocess.Popen(
+            list(command),
+            stdout=log_file,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **(env or {})},
+            start_new_session=True,
+        )
+
+    def exited(self) -> dict[str, int]:
+        """The services that have exited, with their exit status."""
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def log_tail(self, name: str, lines: int = 15) -> str:
+        path = self.log_dir / f"{name}.log"
+        if not path.exists():
+            return ""
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+
+    def stop(self, grace_s: float = STOP_GRACE_S) -> None:
+        """SIGINT every process (a clean shutdown), SIGKILL any left after ``grace_s``; no
+        process is left behind."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                _signal_group(proc, signal.SIGINT)
+        deadline = time.monotonic() + grace_s
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(proc, signal.SIGKILL)
+                proc.wait()
+        for log_file in self._logs:
+            log_file.close()
+        self._logs.clear()
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.procs.values()]
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, sig)

@@ -1,0 +1,164 @@
+"""``report.png``: a run as one picture (the thesis' Figs. 30-33): a top-down map (obstacles,
+tag, the path coloured by the active controller, O_s along the path) over a timeline of
+d(O_s), the mixer's state, v, ω and θ_p."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
+
+from common.robot import Robot
+from deploy.record import Record
+from sim_bridge.scenario import Scenario
+from sim_bridge.world import obstacle_parts
+
+CONTROLLER_COLOURS = {"ibvs": "tab:blue", "spiral": "tab:orange", "stop": "tab:gray"}
+OBSTACLE_COLOUR = "#8c6d4f"
+
+
+def draw_obstacles(ax: Any, scenario: Scenario) -> None:
+    """Each obstacle's primitives as their footprints on the floor."""
+    for obstacle in scenario.obstacles:
+        (px, py), yaw, parts = obstacle_parts(obstacle)
+        c, s = math.cos(yaw), math.sin(yaw)
+        for part in parts:
+            lx, ly, _ = part.centre
+            cx, cy = px + c * lx - s * ly, py + s * lx + c * ly
+            if part.shape == "box":
+                hx, hy = part.size[0], part.size[1]
+                corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+                world = corners @ np.array([[c, s], [-s, c]]) + (cx, cy)
+                ax.add_patch(
+                    Polygon(world, closed=True, fc=OBSTACLE_COLOUR, ec="k", lw=0.5, alpha=0.6)
+                )
+            else:
+                ax.add_patch(
+                    Circle((cx, cy), part.size[0], fc=OBSTACLE_COLOUR, ec="k", lw=0.5, alpha=0.6)
+                )
+
+
+def draw_tag(ax: Any, scenario: Scenario) -> None:
+    t = scenario.target
+    yaw = t.yaw_rad
+    x, y = t.position[0], t.position[1]
+    half = t.size / 2
+    ax.plot(
+        [x - half * math.sin(yaw), x + half * math.sin(yaw)],
+        [y + half * math.cos(yaw), y - half * math.cos(yaw)],
+        color="k",
+        lw=3,
+    )
+    ax.annotate(
+        "",
+        (x + 0.4 * math.cos(yaw), y + 0.4 * math.sin(yaw)),
+        (x, y),
+        arrowprops={"arrowstyle": "->", "color": "k"},
+    )
+    ax.text(x, y + half + 0.1, f"tag {t.id}", ha="center", fontsize=8)
+
+
+def _controllers_at(times: np.ndarray, record: Record) -> list[str]:
+    if not record.status:
+        return ["ibvs"] * len(times)
+    status_t = np.array([row[0] for row in record.status])
+    index = np.clip(np.searchsorted(status_t, times, side="right") - 1, 0, len(status_t) - 1)
+    return [record.status[i][2] for i in index]
+
+
+def draw_path(ax: Any, record: Record, robot: Robot) -> None:
+    if not record.truth:
+        return
+    truth = np.array([row[:5] for row in record.truth])
+    t, x, y = truth[:, 0], truth[:, 1], truth[:, 2]
+    controllers = _controllers_at(t, record)
+    for name, colour in CONTROLLER_COLOURS.items():
+        mask = np.array([c == name for c in controllers])
+        if mask.any():
+            ax.plot(
+                np.where(mask, x, np.nan), np.where(mask, y, np.nan), color=colour, lw=2, label=name
+            )
+    for i in (0, len(truth) - 1):
+        ax.add_patch(
+            Circle(
+                (x[i], y[i]),
+                robot.footprint_radius_m,
+                fill=False,
+                ec="k",
+                ls="--" if i else "-",
+                lw=0.8,
+            )
+        )
+    if record.centers:
+        centers = np.array(record.centers)
+        centers = centers[np.isfinite(centers[:, 1])]
+        index = np.clip(np.searchsorted(t, centers[:, 0]), 0, len(t) - 1)
+        yaw = truth[index, 3]
+        ox = x[index] + centers[:, 1] * np.cos(yaw + centers[:, 2])
+        oy = y[index] + centers[:, 1] * np.sin(yaw + centers[:, 2])
+        ax.scatter(ox, oy, s=4, color="tab:red", label="O_s", zorder=3)
+
+
+def draw_timeline(axes: Any, record: Record) -> None:
+    ax_d, ax_state, ax_cmd, ax_pan = axes
+    if record.centers:
+        centers = np.array(record.centers)
+        ax_d.plot(centers[:, 0], centers[:, 1], color="tab:red")
+    ax_d.set_ylabel("d(O_s) (m)")
+    if record.status:
+        ax_state.step(
+            [row[0] for row in record.status],
+            [row[1] for row in record.status],
+            where="post",
+            color="tab:purple",
+        )
+    ax_state.set_ylabel("state")
+    ax_state.set_yticks([0, 1, 2, 3])
+    if record.commands:
+        commands = np.array(record.commands)
+        ax_cmd.plot(commands[:, 0], commands[:, 1], label="v (m/s)")
+        ax_cmd.plot(commands[:, 0], commands[:, 2], label="ω (rad/s)")
+        ax_cmd.legend(loc="upper right", fontsize=7)
+    ax_cmd.set_ylabel("command")
+    if record.truth:
+        truth = np.array([row[:5] for row in record.truth])
+        ax_pan.plot(truth[:, 0], np.degrees(truth[:, 4]), color="tab:green")
+    ax_pan.set_ylabel("θ_p (°)")
+    ax_pan.set_xlabel("sim time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+
+
+def write_report(
+    path: Path, scenario: Scenario, record: Record, result: dict[str, Any], robot: Robot
+) -> None:
+    fig = Figure(figsize=(10, 12), dpi=100)  # no pyplot: no global state, no display
+    grid = fig.add_gridspec(6, 1, height_ratios=[4, 1, 1, 1, 1, 0.1], hspace=0.45)
+    ax_map = fig.add_subplot(grid[0])
+    draw_obstacles(ax_map, scenario)
+    draw_tag(ax_map, scenario)
+    draw_path(ax_map, record, robot)
+    ax_map.set_aspect("equal")
+    ax_map.autoscale_view()
+    ax_map.grid(alpha=0.3)
+    ax_map.set_xlabel("x (m)")
+    ax_map.set_ylabel("y (m)")
+    ax_map.legend(loc="upper left", fontsize=8)
+    ttg = result.get("time_to_goal_s")
+    ax_map.set_title(
+        f"{scenario.name} — {result['criterion']}, {result['profile']} profile, "
+        f"{result['clock']}: {result['outcome']}"
+        + (f" in {ttg:.1f} s" if ttg else "")
+        + f"; path {result['path_length_m']:.2f} m, min clearance "
+        + (f"{result['min_clearance_m']:.2f} m" if result["min_clearance_m"] is not None else "-"),
+        fontsize=10,
+    )
+    timeline = [fig.add_subplot(grid[i]) for i in range(1, 5)]
+    for ax in timeline[1:]:
+        ax.sharex(timeline[0])
+    draw_timeline(timeline, record)
+    fig.savefig(path, bbox_inches="tight")

@@ -1,0 +1,269 @@
+"""``reactive-nav run``: one scenario end to end. A Zenoh router hosted in this process, every
+service as its own process, progress on the terminal, and at
+the end ``metrics.json`` and ``report.png`` (SPEC §7). Exit status 0 iff the robot arrived."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from common.liveliness import Liveliness
+from common.node import CLOCK_MODES, configure_logging
+from common.params import PROFILES
+from common.robot import load_robot
+from common.topics import DEFAULT_NAMESPACE, check_namespace, info_key, liveliness_key
+from deploy.launch import Processes, endpoint, free_port, router_config, service_command
+from deploy.record import Recorder, metrics
+from deploy.services import CONTROLLERS, SERVICE_MODULES
+from services.mixer.criteria import CRITERIA
+from sim_bridge.scenario import ScenarioError, load_scenario
+
+log = logging.getLogger(__name__)
+
+RECORDER = "recorder"
+START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
+STALL_TIMEOUT_S = 30.0  # no sim progress for this long (wall): the run is an error
+PROGRESS_PERIOD_S = 1.0
+
+
+class StopRequested(Exception):  # noqa: N818 (a request, not an error)
+    """Ctrl-C or SIGTERM: stop everything and write what was recorded."""
+
+
+@dataclass
+class RunConfig:
+    scenario: str
+    out: Path
+    criterion: str = "prediction"
+    clock: str = "lockstep"
+    profile: str = "default"
+    namespace: str = DEFAULT_NAMESPACE
+    port: int | None = None
+    overrides: list[str] = field(default_factory=list)  # SERVICE.NAME=VALUE
+    progress: bool = True
+    report: bool = True
+
+
+def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
+    """``SERVICE.NAME=VALUE`` → {SERVICE: [NAME=VALUE]}; ValueError names a bad one."""
+    by_service: dict[str, list[str]] = {name: [] for name in SERVICE_MODULES}
+    for item in overrides:
+        service, dot, rest = item.partition(".")
+        if not dot or service not in by_service or "=" not in rest:
+            raise ValueError(
+                f"--set {item!r}: expected SERVICE.NAME=VALUE with SERVICE one of "
+                f"{', '.join(SERVICE_MODULES)}"
+            )
+        by_service[service].append(rest)
+    return by_service
+
+
+def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dict[str, list[str]]:
+    overrides = split_overrides(config.overrides)
+    overrides["mixer"].append(f"criterion={config.criterion}")
+    extra = {name: ["--target", scenario_file] for name in ("detector", "ibvs", "mixer")}
+    extra["mixer"] += [arg for o in overrides["spiral"] for arg in ("--spiral-set", o)]
+    extra["sim"] = ["--scenario", scenario_file, "--await", *CONTROLLERS, RECORDER]
+    return {
+        name: service_command(
+            name,
+            connect,
+            config.namespace,
+            config.clock,
+            config.profile,
+            overrides[name],
+            extra.get(name, []),
+        )
+        for name in SERVICE_MODULES
+    }
+
+
+def query_dropped(session: zenoh.Session, namespace: str) -> dict[str, int]:
+    """Each live service's count of malformed payloads dropped (from its info queryable)."""
+    dropped = {}
+    for reply in session.get(info_key(namespace, "*"), timeout=2.0):
+        if reply.ok is None:
+            continue
+        info = json.loads(reply.ok.payload.to_bytes())
+        dropped[info["name"]] = sum(info.get("dropped", {}).values())
+    return dropped
+
+
+def progress_line(snapshot: dict[str, Any]) -> str:
+    status = snapshot["status"]
+    if status is None:
+        return f"t={snapshot['t']:6.2f}s  waiting for the mixer"
+    _, state, controller, d_os, error_px, guard = status
+    d_text = f"{d_os:5.2f} m" if d_os == d_os else "  -- "
+    e_text = f"{error_px:6.1f} px" if error_px == error_px else "   lost"
+    return (
+        f"t={snapshot['t']:6.2f}s  state={state} {controller:<6}  d(Os)={d_text}  "
+        f"corner error={e_text}" + ("  GUARD" if guard else "")
+    )
+
+
+def outcome_of(snapshot: dict[str, Any], timeout_s: float) -> str | None:
+    if snapshot["contacts"] is not None:
+        return "collision"
+    if snapshot["arrived_t"] is not None:
+        return "arrived"
+    if snapshot["target_lost_t"] is not None:
+        return "target_lost"
+    if snapshot["t"] >= timeout_s:
+        return "timeout"
+    return None
+
+
+def _raise_interrupted(_signum: int, _frame: Any) -> None:
+    raise StopRequested()
+
+
+def run_scenario(config: RunConfig) -> dict[str, Any]:
+    """Run one scenario; return its metrics (also written to ``config.out``)."""
+    scenario = load_scenario(config.scenario)
+    check_namespace(config.namespace)
+    config.out.mkdir(parents=True, exist_ok=True)
+    connect = endpoint(config.port or free_port())
+    commands = service_commands(config, scenario.source, connect)
+    robot = load_robot()
+    target = scenario.target
+    wake = threading.Event()
+    processes = Processes(config.out / "logs")
+    started = time.monotonic()
+    outcome, error = "error", None
+    previous = signal.signal(signal.SIGTERM, _raise_interrupted)
+    with zenoh.open(router_config(connect)) as session:
+        recorder = Recorder(session, config.namespace, on_change=wake.set)
+        liveliness = Liveliness(session, config.namespace)
+        token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
+        dropped: dict[str, int] = {}
+        try:
+            for name, command in commands.items():
+                processes.start(name, command)
+            missing = liveliness.wait_for(
+                SERVICE_MODULES, START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
+            )
+            if missing:
+                raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
+            outcome = watch(recorder, processes, scenario.timeout_s, wake, config.progress)
+            dropped = query_dropped(session, config.namespace)
+        except (KeyboardInterrupt, StopRequested):
+            error = "interrupted"
+            log.warning("interrupted: stopping every service")
+        except RuntimeError as exc:
+            error = str(exc)
+            log.error("%s", exc)
+        finally:
+            processes.stop()
+            token.undeclare()
+            liveliness.close()
+            recorder.close()
+            signal.signal(signal.SIGTERM, previous)
+    result = metrics(
+        recorder.record,
+        scenario=scenario.name,
+        criterion=config.criterion,
+        clock=config.clock,
+        profile=config.profile,
+        outcome=outcome,
+        goal_pose=target.goal_base_pose(robot),
+        dropped=dropped,
+        wall_s=time.monotonic() - started,
+        error=error,
+    )
+    (config.out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    if config.report:
+        from deploy.report import write_report
+
+        write_report(config.out / "report.png", scenario, recorder.record, result, robot)
+    return result
+
+
+def watch(
+    recorder: Recorder,
+    processes: Processes,
+    timeout_s: float,
+    wake: threading.Event,
+    progress: bool,
+) -> str:
+    """Wait for an outcome, showing progress; RuntimeError when a service dies or stalls."""
+    last_t, last_progress_wall, last_print = -1.0, time.monotonic(), 0.0
+    while True:
+        wake.wait(0.5)
+        wake.clear()
+        snapshot = recorder.snapshot()
+        outcome = outcome_of(snapshot, timeout_s)
+        now = time.monotonic()
+        if progress and (outcome or now - last_print >= PROGRESS_PERIOD_S):
+            print(progress_line(snapshot), flush=True)
+            last_print = now
+        if outcome is not None:
+            return outcome
+        exited = processes.exited()
+        if exited:
+            name, status = next(iter(exited.items()))
+            raise RuntimeError(f"{name} exited with status {status}:\n{processes.log_tail(name)}")
+        if snapshot["t"] > last_t:
+            last_t, last_progress_wall = snapshot["t"], now
+        elif now - last_progress_wall > STALL_TIMEOUT_S:
+            raise RuntimeError(f"no progress of the sim for {STALL_TIMEOUT_S:.0f} s")
+
+
+def add_run_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--criterion", choices=CRITERIA, default="prediction")
+    parser.add_argument("--clock", choices=CLOCK_MODES, default="lockstep")
+    parser.add_argument("--profile", choices=PROFILES, default="default")
+    parser.add_argument("--namespace", default=DEFAULT_NAMESPACE)
+    parser.add_argument("--port", type=int, help="the router's port (default: a free one)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SERVICE.NAME=VALUE",
+        help="a service's parameter (repeatable)",
+    )
+    parser.add_argument("--log-level", default="WARNING")
+
+
+def main(argv: Sequence[str], command: str = "run") -> int:
+    parser = argparse.ArgumentParser(prog=f"reactive-nav {command}", description=__doc__)
+    parser.add_argument("--scenario", required=True, metavar="NAME|FILE")
+    parser.add_argument("--out", type=Path, default=None, help="default: out/run/SCENARIO")
+    add_run_args(parser)
+    args = parser.parse_args(list(argv))
+    configure_logging(args.log_level, "run")
+    out = args.out or Path("out") / "run" / Path(args.scenario).stem
+    config = RunConfig(
+        args.scenario,
+        out,
+        args.criterion,
+        args.clock,
+        args.profile,
+        args.namespace,
+        args.port,
+        args.overrides,
+    )
+    try:
+        result = run_scenario(config)
+    except (ScenarioError, ValueError) as exc:
+        print(f"reactive-nav {command}: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"{result['scenario']}: {result['outcome']}"
+        + (f" in {result['time_to_goal_s']} s" if result["time_to_goal_s"] else "")
+        + (f" ({result['error']})" if result["error"] else "")
+        + f"; metrics and report in {out}"
+    )
+    return 0 if result["outcome"] == "arrived" else 1

@@ -1,0 +1,74 @@
+"""detector: NS/xtion/rgb/image_raw → NS/ibvs/tag (visible or lost, corners) and NS/ibvs/vf
+(the 8 features; NaN when the tag is not seen), stamped with the image's stamp."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from common.camera import corners_to_features
+from common.goal import load_target
+from common.lockstep import on_image
+from common.messages import Float32MultiArray, Image, TagDetection
+from common.node import Node, Service, run_service
+from common.params import replace
+from common.robot import load_robot
+from services.detector.detection import (
+    PARAMS_FILE,
+    DetectorParams,
+    detect_tag,
+    make_detector,
+    to_gray,
+)
+
+LOST_FEATURES = [math.nan] * 8
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target",
+        required=True,
+        metavar="SCENARIO",
+        help="scenario file whose [target] gives the tag id",
+    )
+
+
+def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
+    target = load_target(args.target)
+    params = replace(params, tag_id=target.id) if params.tag_id != target.id else params
+    robot = load_robot()
+    detector = make_detector(params)
+    tag_out = node.publisher("tag")
+    vf_out = node.publisher("vf")
+    latest: list[Image] = []
+
+    def store(image: Image) -> None:
+        latest[:] = [image]
+
+    def detect() -> None:
+        image = latest[0]
+        corners = detect_tag(detector, to_gray(image.to_array(), image.encoding), params)
+        if corners is None:
+            tag_out.put(TagDetection(image.header, False, -1, []))
+            vf_out.put(Float32MultiArray(image.header, LOST_FEATURES))
+            return
+        tag_out.put(TagDetection(image.header, True, params.tag_id, corners.ravel().tolist()))
+        features = corners_to_features(
+            corners, robot.camera_f_px, robot.camera_cx_px, robot.camera_cy_px
+        )
+        vf_out.put(Float32MultiArray(image.header, features.tolist()))
+
+    node.on("image", store, latest=True)
+    node.trigger(detect, topics=["image"], when=on_image, needs={"image": on_image})
+
+
+SERVICE = Service("detector", __doc__.split("\n")[0], DetectorParams, PARAMS_FILE, build, add_args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(SERVICE, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

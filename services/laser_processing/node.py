@@ -1,0 +1,79 @@
+"""laser_processing: NS/scan_raw → NS/spiral/center ([d, θ] of O_s, NaN when no obstacle),
+NS/spiral/nbObst (obstacles after merging) and the markers NS/viz/{obstacle, oc, ob, op, os}
+(SPEC §3.1, App. B), each stamped with the scan's stamp."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from common.lockstep import on_scan
+from common.messages import (
+    Float32MultiArray,
+    Header,
+    Int32,
+    LaserScan,
+    Marker,
+    PointCloud,
+    Vector3,
+)
+from common.node import Node, Service, run_service
+from common.robot import load_robot
+from services.laser_processing.processing import PARAMS_FILE, LaserParams, spiral_center
+
+# App. B pubMarker's colours (r, g, b, a).
+MARKER_COLOURS = {
+    "oc": (1.0, 0.0, 1.0, 1.0),
+    "ob": (1.0, 1.0, 0.0, 1.0),
+    "op": (0.0, 1.0, 1.0, 1.0),
+    "os": (0.0, 0.0, 1.0, 1.0),
+}
+MARKER_SIZE_M = 0.1
+FRAME = "base_link"
+
+
+def marker(header: Header, name: str, point: tuple[float, float] | None) -> Marker:
+    x, y = point if point is not None else (math.nan, math.nan)
+    size = Vector3(MARKER_SIZE_M, MARKER_SIZE_M, MARKER_SIZE_M)
+    return Marker(
+        header, name, 0, Marker.SPHERE, Marker.ADD, Vector3(x, y, 0.0), size, MARKER_COLOURS[name]
+    )
+
+
+def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
+    laser_x_m = load_robot().laser_x_m
+    center_out = node.publisher("spiral_center")
+    count_out = node.publisher("nb_obst")
+    viz = {name: node.publisher(f"viz_{name}") for name in ("obstacle", *MARKER_COLOURS)}
+    latest: list[LaserScan] = []
+
+    def store(scan: LaserScan) -> None:
+        latest[:] = [scan]
+
+    def process() -> None:
+        scan = latest[0]
+        found = spiral_center(scan.ranges, scan.angle_min, scan.angle_increment, params, laser_x_m)
+        center_out.put(Float32MultiArray(scan.header, [found.distance, found.angle]))
+        count_out.put(Int32(scan.header, found.n_obstacles))
+        header = Header(scan.header.stamp, FRAME)
+        points = np.column_stack([found.obstacle_points, np.zeros(len(found.obstacle_points))])
+        viz["obstacle"].put(PointCloud(header, points))
+        for name, point in zip(MARKER_COLOURS, found.points, strict=True):
+            viz[name].put(marker(header, name, point))
+
+    node.on("scan", store)
+    node.trigger(process, topics=["scan"], when=on_scan, needs={"scan": on_scan})
+
+
+SERVICE = Service("laser_processing", __doc__.split("\n")[0], LaserParams, PARAMS_FILE, build)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(SERVICE, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""mixer: NS/ibvs/cmd, NS/spiral/cmd, NS/joint_states, NS/spiral/center, NS/spiral/nbObst and
+NS/ibvs/vf → NS/mobile_base_controller/cmd_vel, NS/head_controller/command, NS/mix/mode and
+NS/mix/status, at rate_hz (thesis §3.2, App. F; SPEC §3.4). Realtime: on its own timer;
+lockstep: once per tick, when every input due at that tick has arrived."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common import params as params_mod
+from common.goal import load_target
+from common.lockstep import every_tick, on_image, on_scan
+from common.messages import (
+    Float32MultiArray,
+    Header,
+    Int32,
+    JointState,
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MixStatus,
+    Time,
+    Twist,
+)
+from common.node import Node, Service, run_service
+from common.robot import load_robot
+from services.mixer.criteria import (
+    PARAMS_FILE,
+    Goal,
+    MixerInputs,
+    MixerParams,
+    MixerState,
+    step,
+)
+from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
+from services.spiral.law import SpiralParams
+
+NS_PER_S = 1e9
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target",
+        required=True,
+        metavar="SCENARIO",
+        help="scenario file whose [target] defines s*",
+    )
+    parser.add_argument(
+        "--spiral-set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="the spiral's overrides, for its α* (as given to the spiral)",
+    )
+
+
+@dataclass
+class Latest:
+    """The latest of each input, and the stamps of the sensor samples behind them."""
+
+    ibvs_cmd: np.ndarray | None = None
+    spiral_cmd: np.ndarray | None = None
+    center: tuple[float, float] = (math.nan, math.nan)
+    n_obstacles: int = 0
+    head_pan: float = 0.0
+    features: np.ndarray | None = None
+    visible: bool = False
+    scan_stamp_ns: int = -1  # of the spiral command in hand: the scan it came from
+    image_stamp_ns: int = -1  # of the IBVS command in hand: the image it came from
+    state: MixerState = field(default_factory=MixerState)
+
+
+def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
+    robot = load_robot()
+    target = load_target(args.target)
+    spiral = params_mod.load(SpiralParams, SPIRAL_PARAMS_FILE, args.spiral_set, args.profile)
+    goal = Goal(
+        target.reference_features(robot), robot.camera_f_px, math.radians(spiral.alpha_star_deg)
+    )
+    outputs = {
+        name: node.publisher(name) for name in ("mix_mode", "mix_status", "head_command", "cmd_vel")
+    }
+    latest = Latest()
+    head_point_time = Time.from_s(params.period_s)
+
+    def on_ibvs(msg: Float32MultiArray) -> None:
+        latest.ibvs_cmd = np.asarray(msg.data)
+        latest.image_stamp_ns = msg.header.stamp.ns
+
+    def on_spiral(msg: Float32MultiArray) -> None:
+        latest.spiral_cmd = np.asarray(msg.data)
+        latest.scan_stamp_ns = msg.header.stamp.ns
+
+    def on_center(msg: Float32MultiArray) -> None:
+        latest.center = (msg.data[0], msg.data[1])
+
+    def on_count(msg: Int32) -> None:
+        latest.n_obstacles = msg.data
+
+    def on_joints(msg: JointState) -> None:
+        latest.head_pan = msg.position_of(robot.head_pan_joint)
+
+    def on_features(msg: Float32MultiArray) -> None:
+        s = np.asarray(msg.data)
+        latest.visible = bool(np.all(np.isfinite(s)))
+        if latest.visible:
+            latest.features = s
+
+    def tick() -> None:
+        stamp_ns = node.tick_ns
+        inputs = MixerInputs(
+            stamp_ns / NS_PER_S,
+            latest.ibvs_cmd,
+            latest.spiral_cmd,
+            latest.center,
+            latest.n_obstacles,
+            latest.head_pan,
+            latest.features,
+            latest.visible,
+        )
+        latest.state, out = step(latest.state, inputs, params, goal)
+        header = Header.at(stamp_ns)
+        outputs["mix_mode"].put(Int32(header, out.mode))
+        outputs["mix_status"].put(
+            MixStatus(
+                header,
+                out.state,
+                params.criterion,
+                out.controller,
+                out.arrived,
+                out.target_lost,
+                latest.center[0],
+                out.corner_error_px,
+                False,
+                latest.scan_stamp_ns,
+                latest.image_stamp_ns,
+            )
+        )
+        point = JointTrajectoryPoint([out.head_target, 0.0], [], head_point_time)
+        outputs["head_command"].put(
+            JointTrajectory(header, [robot.head_pan_joint, robot.head_tilt_joint], [point])
+        )
+        outputs["cmd_vel"].put(Twist.planar(header, out.v, out.omega))
+
+    node.on("ibvs_cmd", on_ibvs)
+    node.on("spiral_cmd", on_spiral)
+    node.on("spiral_center", on_center)
+    node.on("nb_obst", on_count)
+    node.on("joint_states", on_joints)
+    node.on("vf", on_features)
+    node.trigger(
+        tick,
+        period_s=params.period_s,
+        when=every_tick,
+        needs={
+            "joint_states": every_tick,
+            "ibvs_cmd": on_image,
+            "vf": on_image,
+            "spiral_cmd": on_scan,
+            "spiral_center": on_scan,
+            "nb_obst": on_scan,
+        },
+    )
+
+
+SERVICE = Service("mixer", __doc__.split("\n")[0], MixerParams, PARAMS_FILE, build, add_args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(SERVICE, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
