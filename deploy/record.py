@@ -3,6 +3,7 @@ the metrics computed from it. The recorder reads the sim's truth, which no contr
 
 from __future__ import annotations
 
+import csv
 import itertools
 import logging
 import math
@@ -10,6 +11,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -163,6 +165,41 @@ class Recorder:
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
+
+
+def write_trace(path: Path, record: Record) -> None:
+    """``trace.csv``: one row per truth tick with the mixer's state at that tick, for a person
+    (or a spreadsheet) to look into a run."""
+    status_t = np.array([row[0] for row in record.status]) if record.status else np.zeros(0)
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(
+            [
+                "t_s",
+                "x_m",
+                "y_m",
+                "yaw_rad",
+                "pan_rad",
+                "v_mps",
+                "omega_radps",
+                "clearance_m",
+                "contacts",
+                "state",
+                "controller",
+                "d_os_m",
+                "corner_error_px",
+                "guard",
+            ]
+        )
+        for row in record.truth:
+            i = int(np.searchsorted(status_t, row[0], side="right")) - 1
+            status = record.status[i][1:] if i >= 0 else ("", "", "", "", "")
+            writer.writerow(
+                [
+                    *(f"{v:.5g}" if isinstance(v, float) else v for v in row),
+                    *(f"{v:.5g}" if isinstance(v, float) else v for v in status),
+                ]
+            )
 
 
 # --- metrics ----------------------------------------------------------------------------------

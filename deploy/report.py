@@ -19,6 +19,7 @@ from sim_bridge.world import obstacle_parts
 
 CONTROLLER_COLOURS = {"ibvs": "tab:blue", "spiral": "tab:orange", "stop": "tab:gray"}
 OBSTACLE_COLOUR = "#8c6d4f"
+MAP_MIN_SPAN_M = 3.0
 
 
 def draw_obstacles(ax: Any, scenario: Scenario) -> None:
@@ -133,6 +134,14 @@ def draw_timeline(axes: Any, record: Record) -> None:
         ax.grid(alpha=0.3)
 
 
+def _at_least(ax: Any, span_m: float) -> None:
+    """Widen the map's y range to ``span_m`` so a straight path still shows its surroundings."""
+    low, high = ax.get_ylim()
+    if high - low < span_m:
+        middle = (low + high) / 2
+        ax.set_ylim(middle - span_m / 2, middle + span_m / 2)
+
+
 def write_report(
     path: Path, scenario: Scenario, record: Record, result: dict[str, Any], robot: Robot
 ) -> None:
@@ -142,8 +151,9 @@ def write_report(
     draw_obstacles(ax_map, scenario)
     draw_tag(ax_map, scenario)
     draw_path(ax_map, record, robot)
-    ax_map.set_aspect("equal")
+    ax_map.set_aspect("equal", adjustable="datalim")
     ax_map.autoscale_view()
+    _at_least(ax_map, MAP_MIN_SPAN_M)
     ax_map.grid(alpha=0.3)
     ax_map.set_xlabel("x (m)")
     ax_map.set_ylabel("y (m)")

@@ -24,7 +24,7 @@ from common.params import PROFILES
 from common.robot import load_robot
 from common.topics import DEFAULT_NAMESPACE, check_namespace, info_key, liveliness_key
 from deploy.launch import Processes, endpoint, free_port, router_config, service_command
-from deploy.record import Recorder, metrics
+from deploy.record import Recorder, metrics, write_trace
 from deploy.services import CONTROLLERS, SERVICE_MODULES
 from services.mixer.criteria import CRITERIA
 from sim_bridge.scenario import ScenarioError, load_scenario
@@ -183,6 +183,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         error=error,
     )
     (config.out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_trace(config.out / "trace.csv", recorder.record)
     if config.report:
         from deploy.report import write_report
 

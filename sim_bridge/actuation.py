@@ -1,5 +1,5 @@
 """Actuation (SPEC §4, §5.3): base velocity commands to wheel speeds and head targets to the pan
-actuator's set point, within the robot's limits. Pure bookkeeping: no MuJoCo here."""
+velocity, within the robot's limits. Pure bookkeeping: no MuJoCo here."""
 
 from __future__ import annotations
 
@@ -64,19 +64,25 @@ class BaseDrive:
 
 
 class HeadDrive:
-    """The head's pan: a target angle (rad) clamped to the pan limit; the position actuator's
-    set point moves towards it at no more than ``head_max_pan_speed_radps``."""
+    """The head's pan, as a joint trajectory controller: each command is a target angle (rad),
+    clamped to the pan limit, to reach ``time_from_start`` (s) after it arrived; the pan moves
+    towards it at (target - angle) / time left, at most ``head_max_pan_speed_radps``.
+
+    So the seed's commands, "the measured angle plus ω_p/100 within 0.01 s" at 100 Hz, move
+    the head at ω_p, as on the robot."""
 
     def __init__(self, robot: Robot, pan_rad: float) -> None:
         self._robot = robot
         self.target_rad = clamp(pan_rad, robot.head_pan_limit_rad)
-        self.setpoint_rad = self.target_rad
+        self._time_left_s = 0.0
 
-    def command(self, pan_rad: float) -> None:
+    def command(self, pan_rad: float, time_from_start_s: float = 0.0) -> None:
         self.target_rad = clamp(pan_rad, self._robot.head_pan_limit_rad)
+        self._time_left_s = max(time_from_start_s, 0.0)
 
-    def update(self, dt_s: float) -> float:
-        """Advance the set point by one tick of ``dt_s``; return it (rad)."""
-        step = self._robot.head_max_pan_speed_radps * dt_s
-        self.setpoint_rad = rate_limit(self.setpoint_rad, self.target_rad, step)
-        return self.setpoint_rad
+    def update(self, pan_rad: float, dt_s: float) -> float:
+        """The pan velocity (rad/s) to drive for the next tick of ``dt_s``, the pan being at
+        ``pan_rad``."""
+        velocity = (self.target_rad - pan_rad) / max(self._time_left_s, dt_s)
+        self._time_left_s = max(self._time_left_s - dt_s, 0.0)
+        return clamp(velocity, self._robot.head_max_pan_speed_radps)

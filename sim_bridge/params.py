@@ -35,6 +35,7 @@ class SimParams:
     head_size_m: list[float]
     head_kp: float
     head_kv: float
+    head_pan_kv: float
     tag_margin_cells: int
     tag_cell_px: int
     tag_thickness_m: float
@@ -59,6 +60,7 @@ class SimParams:
             "caster_timeconst_s",
             "head_mass_kg",
             "head_kp",
+            "head_pan_kv",
             "tag_margin_cells",
             "tag_cell_px",
             "tag_thickness_m",

@@ -101,8 +101,10 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
       </default>
       <default class="head">
         <joint type="hinge"/>
-        <!-- P head_kp, head_kv -->
+        <!-- P head_kp, head_kv: the tilt's position servo -->
         <position kp="{_n(params.head_kp)}" kv="{_n(params.head_kv)}"/>
+        <!-- P head_pan_kv: the pan's velocity servo (a trajectory controller drives it) -->
+        <velocity kv="{_n(params.head_pan_kv)}"/>
         <geom type="box" rgba="0.3 0.3 0.35 1"/>
       </default>
     </default>
@@ -159,8 +161,9 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
               joint="{robot.wheel_left_joint}"/>
     <velocity name="{robot.wheel_right_joint}{WHEEL_ACTUATOR_SUFFIX}" class="wheel"
               joint="{robot.wheel_right_joint}"/>
-    <position name="{robot.head_pan_joint}{HEAD_ACTUATOR_SUFFIX}" class="head"
-              joint="{robot.head_pan_joint}" ctrlrange="{_n(-pan_limit, pan_limit)}"/>
+    <velocity name="{robot.head_pan_joint}{HEAD_ACTUATOR_SUFFIX}" class="head"
+              joint="{robot.head_pan_joint}"
+              ctrlrange="{_n(-robot.head_max_pan_speed_radps, robot.head_max_pan_speed_radps)}"/>
     <!-- the tilt is held at 0 -->
     <position name="{robot.head_tilt_joint}{HEAD_ACTUATOR_SUFFIX}" class="head"
               joint="{robot.head_tilt_joint}"/>

@@ -100,8 +100,7 @@ class Simulation:
         yaw = start.yaw_rad
         root = self.data.joint(robot_mjcf.ROOT_JOINT)
         root.qpos[:] = (x, y, 0.0, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        self.data.joint(self.robot.head_pan_joint).qpos[0] = self._head.setpoint_rad
-        self.data.ctrl[self._pan] = self._head.setpoint_rad
+        self.data.joint(self.robot.head_pan_joint).qpos[0] = self._head.target_rad
         mujoco.mj_forward(self.model, self.data)
 
     # --- time -------------------------------------------------------------------------------
@@ -125,9 +124,10 @@ class Simulation:
         """The base's velocity command, arrived now (its age counts towards the timeout)."""
         self._base.command(v_mps, omega_radps, self.time_s)
 
-    def set_head_target(self, pan_rad: float) -> None:
-        """The head's pan target (rad), clamped to the pan limit."""
-        self._head.command(pan_rad)
+    def set_head_target(self, pan_rad: float, time_from_start_s: float = 0.0) -> None:
+        """The head's pan target (rad), clamped to the pan limit, to reach
+        ``time_from_start_s`` from now (at once if 0: at the speed limit)."""
+        self._head.command(pan_rad, time_from_start_s)
 
     def record_deadline_miss(self) -> None:
         """Count a lockstep tick that went on without the mixer's command (SPEC §5.4)."""
@@ -144,7 +144,8 @@ class Simulation:
         """Advance one control tick (commands applied, physics stepped), sampling nothing."""
         dt = self.params.control_period_s
         self.data.ctrl[self._wheels] = self._base.update(self.time_s, dt)
-        self.data.ctrl[self._pan] = self._head.update(dt)
+        pan = self.data.joint(self.robot.head_pan_joint).qpos[0]
+        self.data.ctrl[self._pan] = self._head.update(float(pan), dt)
         for _ in range(self.params.substeps):
             mujoco.mj_step(self.model, self.data)
         self._tick += 1

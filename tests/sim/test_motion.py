@@ -87,7 +87,7 @@ def test_pan_command_is_reached_within_1deg_at_bounded_speed(empty, robot) -> No
     speed = np.abs(np.diff(pan)) / empty.params.control_period_s
     assert speed.max() <= robot.head_max_pan_speed_radps * 1.01
     tilt = empty.joint_states().position_of(robot.head_tilt_joint)
-    assert abs(tilt) < 1e-6
+    assert abs(tilt) < 1e-4  # held at 0 by its servo (within 0.006°)
 
 
 def test_pan_command_past_the_limit_is_clamped(empty, robot) -> None:
@@ -181,3 +181,19 @@ def test_camera_moves_as_the_ibvs_jacobian_predicts(
     np.testing.assert_allclose(camera_rates, jacobian @ measured, atol=2e-4)
     np.testing.assert_allclose(measured, [v, omega, omega_p], atol=1e-3)
     assert abs(z1 - robot.camera_z_m) < 1e-3 and abs(z1 - z0) < 1e-4
+
+
+def test_seed_style_head_commands_move_the_head_at_the_commanded_rate(empty, robot) -> None:
+    """App. F sends, at 100 Hz, "the measured pan plus ω_p/100, within 0.01 s": the head must
+    then turn at ω_p, as a trajectory controller makes it on the robot."""
+    dt = empty.params.control_period_s
+    omega_p = 0.4
+    tick = empty.step()
+    pans = []
+    for _ in range(100):
+        pan = tick.joint_states.position_of(robot.head_pan_joint)
+        pans.append(pan)
+        empty.set_head_target(pan + omega_p * dt, dt)
+        tick = empty.step()
+    rate = (pans[-1] - pans[20]) / (dt * (len(pans) - 21))
+    assert rate == pytest.approx(omega_p, rel=0.03)
