@@ -26,6 +26,10 @@ import zenoh
 log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 5.0
+LINK_FLAGS = {
+    "client": ["--mode", "client"],
+    "peer": ["--mode", "peer", "--listen", "tcp/127.0.0.1:0"],
+}
 LOOPBACK = "127.0.0.1"
 
 
@@ -65,8 +69,11 @@ def service_command(
     profile: str,
     overrides: Sequence[str] = (),
     extra: Sequence[str] = (),
+    link: str = "peer",
 ) -> list[str]:
-    """The command line of service ``name`` as a client of the router at ``connect``."""
+    """The command line of service ``name``, joining the router at ``connect``: as a client
+    (every message through the router) or as a peer (the router introduces the peers, which
+    then talk directly over loopback: half the hops)."""
     command = [
         sys.executable,
         "-m",
@@ -78,8 +85,7 @@ def service_command(
         clock,
         "--profile",
         profile,
-        "--mode",
-        "client",
+        *LINK_FLAGS[link],
         "--connect",
         connect,
     ]
