@@ -36,6 +36,8 @@ class DetectorParams:
     edge_samples: int
     edge_search_px: float
     edge_step_px: float
+    window_margin: float
+    window_min_margin_px: int
 
     def check(self) -> None:
         if self.corner_refinement not in REFINEMENTS:
@@ -79,11 +81,39 @@ def find_tag(detector: cv2.aruco.ArucoDetector, gray: np.ndarray, tag_id: int) -
     return None
 
 
+def search_window(
+    corners: np.ndarray, shape: tuple[int, ...], margin: float, min_margin_px: int
+) -> tuple[int, int, int, int]:
+    """The image region (x0, y0, x1, y1) around ``corners``, grown on each side by ``margin``
+    of the corners' extent (at least ``min_margin_px``), clipped to the image."""
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    grow = np.maximum((high - low) * margin, min_margin_px)
+    x0, y0 = np.floor(low - grow).astype(int)
+    x1, y1 = np.ceil(high + grow).astype(int)
+    height, width = shape[:2]
+    return max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+
+
 def detect_tag(
-    detector: cv2.aruco.ArucoDetector, gray: np.ndarray, params: DetectorParams
+    detector: cv2.aruco.ArucoDetector,
+    gray: np.ndarray,
+    params: DetectorParams,
+    previous: np.ndarray | None = None,
 ) -> np.ndarray | None:
-    """:func:`find_tag`, then the edge refinement if ``params.edge_refinement``."""
-    corners = find_tag(detector, gray, params.tag_id)
+    """:func:`find_tag`, then the edge refinement if ``params.edge_refinement``.
+
+    Given the ``previous`` frame's corners it first searches a window around them (the tag
+    moves little between frames at 30 Hz), then the whole image if the tag is not there."""
+    corners = None
+    if previous is not None and params.window_margin > 0:
+        x0, y0, x1, y1 = search_window(
+            previous, gray.shape, params.window_margin, params.window_min_margin_px
+        )
+        found = find_tag(detector, gray[y0:y1, x0:x1], params.tag_id)
+        if found is not None:
+            corners = found + (x0, y0)
+    if corners is None:
+        corners = find_tag(detector, gray, params.tag_id)
     if corners is None or not params.edge_refinement:
         return corners
     return refine_corners(

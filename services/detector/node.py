@@ -7,6 +7,8 @@ import argparse
 import math
 import sys
 
+import numpy as np
+
 from common.camera import corners_to_features
 from common.goal import load_target
 from common.lockstep import on_image
@@ -42,13 +44,20 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
     tag_out = node.publisher("tag")
     vf_out = node.publisher("vf")
     latest: list[Image] = []
+    previous: list[np.ndarray] = []  # the last frame's corners, where to look first
 
     def store(image: Image) -> None:
         latest[:] = [image]
 
     def detect() -> None:
         image = latest[0]
-        corners = detect_tag(detector, to_gray(image.to_array(), image.encoding), params)
+        corners = detect_tag(
+            detector,
+            to_gray(image.to_array(), image.encoding),
+            params,
+            previous[0] if previous else None,
+        )
+        previous[:] = [] if corners is None else [corners]
         if corners is None:
             tag_out.put(TagDetection(image.header, False, -1, []))
             vf_out.put(Float32MultiArray(image.header, LOST_FEATURES))

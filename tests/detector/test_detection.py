@@ -110,3 +110,16 @@ def test_other_ids_and_empty_images_are_not_the_target() -> None:
     assert detect_tag(make_detector(any_id), other, any_id) is not None
     blank = np.full((480, 640), 200, np.uint8)
     assert detect_tag(make_detector(PARAMS), blank, PARAMS) is None
+
+
+def test_search_around_the_previous_corners_then_everywhere() -> None:
+    rng = np.random.default_rng(4)
+    truth = random_quad(rng)
+    image = camera_image(truth, rng)
+    detector = make_detector(PARAMS)
+    full = detect_tag(detector, image, PARAMS)
+    near = detect_tag(detector, image, PARAMS, previous=truth + 5.0)
+    assert np.max(np.abs(near - full)) < 0.01
+    elsewhere = np.array([[10, 10], [40, 10], [40, 40], [10, 40]], float)  # tag not there
+    fallback = detect_tag(detector, image, PARAMS, previous=elsewhere)
+    assert np.max(np.abs(fallback - full)) < 0.01
