@@ -53,6 +53,7 @@ class RunConfig:
     overrides: list[str] = field(default_factory=list)  # SERVICE.NAME=VALUE
     progress: bool = True
     report: bool = True
+    max_sim_s: float | None = None  # end the run (as a timeout) sooner than the scenario's
 
 
 def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
@@ -156,7 +157,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             )
             if missing:
                 raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
-            outcome = watch(recorder, processes, scenario.timeout_s, wake, config.progress)
+            timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
+            outcome = watch(recorder, processes, timeout_s, wake, config.progress)
             dropped = query_dropped(session, config.namespace)
         except (KeyboardInterrupt, StopRequested):
             error = "interrupted"
@@ -235,6 +237,13 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         metavar="SERVICE.NAME=VALUE",
         help="a service's parameter (repeatable)",
     )
+    parser.add_argument(
+        "--max-sim-s",
+        type=float,
+        metavar="S",
+        help="end each run after S sim seconds if the scenario's timeout_s is "
+        "longer (a quick check; the outcome is then timeout)",
+    )
     parser.add_argument("--log-level", default="WARNING")
 
 
@@ -255,6 +264,7 @@ def main(argv: Sequence[str], command: str = "run") -> int:
         args.namespace,
         args.port,
         args.overrides,
+        max_sim_s=args.max_sim_s,
     )
     try:
         result = run_scenario(config)

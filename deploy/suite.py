@@ -83,6 +83,7 @@ def run_suite(
     clock: str,
     out: Path,
     overrides: Sequence[str] = (),
+    max_sim_s: float | None = None,
 ) -> list[dict[str, Any]]:
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict[str, Any]] = []
@@ -100,6 +101,7 @@ def run_suite(
                     namespace=f"suite_{name}",
                     overrides=list(overrides),
                     progress=False,
+                    max_sim_s=max_sim_s,
                 )
                 result = run_scenario(config)
                 runs.append(result)
@@ -120,6 +122,12 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
     parser.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="SERVICE.NAME=VALUE"
     )
+    parser.add_argument(
+        "--max-sim-s",
+        type=float,
+        metavar="S",
+        help="end each run after S sim seconds (a quick check)",
+    )
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(list(argv))
     configure_logging(args.log_level, "suite")
@@ -132,6 +140,7 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
             args.clock,
             args.out,
             args.overrides,
+            args.max_sim_s,
         )
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
