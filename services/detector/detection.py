@@ -111,7 +111,7 @@ def detect_tag(
         )
         found = find_tag(detector, gray[y0:y1, x0:x1], params.tag_id)
         if found is not None:
-            corners = found + (x0, y0)
+            corners = found + np.array([x0, y0], float)
     if corners is None:
         corners = find_tag(detector, gray, params.tag_id)
     if corners is None or not params.edge_refinement:
