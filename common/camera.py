@@ -68,6 +68,15 @@ def features_to_corners(
     return np.stack([cx_px - s[:, 1] * f_px, cy_px + s[:, 0] * f_px], axis=1)
 
 
+def depth_from_tag(features: np.ndarray, tag_size_m: float) -> float:
+    """The tag's depth (m) from its apparent size: the mean length of its two vertical sides
+    in normalised image units is size/z. The tag stands upright and the camera is level, so
+    those sides are not foreshortened by the tag's yaw, as the horizontal ones are."""
+    c = np.asarray(features, float).reshape(4, 2)
+    right, left = np.linalg.norm(c[2] - c[1]), np.linalg.norm(c[3] - c[0])
+    return 2 * tag_size_m / float(right + left)
+
+
 def goal_camera_pose(
     tag_position: np.ndarray, tag_yaw_rad: float, standoff_m: float, camera_z_m: float
 ) -> np.ndarray:

@@ -73,7 +73,7 @@ def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
 def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dict[str, list[str]]:
     overrides = split_overrides(config.overrides)
     overrides["mixer"].append(f"criterion={config.criterion}")
-    extra = {name: ["--target", scenario_file] for name in ("detector", "ibvs", "mixer")}
+    extra = {name: ["--target", scenario_file] for name in ("detector", "spiral", "ibvs", "mixer")}
     extra["mixer"] += [arg for o in overrides["spiral"] for arg in ("--spiral-set", o)]
     extra["sim"] = ["--scenario", scenario_file, "--await", *CONTROLLERS, RECORDER]
     return {

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.camera import depth_from_tag
 from common.params import ParamError, positive
 
 DEPTHS = ("fixed", "tag_size")
@@ -72,14 +73,6 @@ def robot_jacobian(theta_p: float, delta_m: float) -> np.ndarray:
     """J (3×3) of App. E with the optical centre on the pan axis (c_x = c_y = 0)."""
     c, s = math.cos(theta_p), math.sin(theta_p)
     return np.array([[-s, delta_m * c, 0.0], [c, delta_m * s, 0.0], [0.0, -1.0, -1.0]])
-
-
-def depth_from_tag(s: np.ndarray, tag_size_m: float) -> float:
-    """The tag's depth from its apparent size: its mean side in normalised image units is
-    size/z (a fronto-parallel approximation)."""
-    c = np.asarray(s, float).reshape(4, 2)
-    sides = np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1)
-    return tag_size_m / float(np.mean(sides))
 
 
 def ibvs_command(

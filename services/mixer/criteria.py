@@ -5,23 +5,31 @@ decisions of SPEC §3.4. No I/O.
 States (Figs. 14-15): 0 IBVS, approaching; 1 spiral, entering the circle; 2 spiral, on the
 circle until the head lines up with the base; 3 IBVS, leaving the obstacle. States 0 and 3 send
 the IBVS command, 1 and 2 the spiral's.
+
+The default profile adds the remedies of SPEC §3.5, each a parameter the thesis profile turns
+off: act on fresh features only; follow a lost tag with the head from the base's own motion,
+then search for it; leave the spiral when no obstacle is left; enter it by prediction only when
+near; go back to it when an obstacle comes ahead in an IBVS state; keep every command within
+the robot's limits; and a last-resort guard against driving into what the laser sees.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from common.params import ParamError, positive
+from common.robot import Robot
+from services.mixer.guard import forward_blocked, in_corridor
+from services.mixer.tracking import Odometry, TagEstimate, pan_towards, update_estimate
 
+PARAMS_FILE = Path(__file__).with_name("params.toml")
 CRITERIA = ("fixed", "prediction")
 MODE_IBVS, MODE_SPIRAL = 0, 1
 SPIRAL_STATES = (1, 2)
-
-PARAMS_FILE = Path(__file__).with_name("params.toml")
 
 
 @dataclass(frozen=True)
@@ -40,6 +48,20 @@ class MixerParams:
     arrive_px: float
     arrive_hold_s: float
     lost_timeout_s: float
+    fresh_features_only: bool
+    track_lost_tag: bool
+    search_after_s: float
+    search_pan_speed_radps: float
+    search_turn_radps: float
+    search_timeout_s: float
+    clear_exit_s: float
+    prediction_max_enter_m: float
+    ibvs_safety_m: float
+    corridor_margin_m: float
+    guard: bool
+    guard_margin_m: float
+    guard_latency_s: float
+    limit_commands: bool
 
     def check(self) -> None:
         if self.criterion not in CRITERIA:
@@ -47,7 +69,17 @@ class MixerParams:
                 f"parameter 'criterion': expected one of {', '.join(CRITERIA)}, "
                 f"got {self.criterion!r}"
             )
-        positive(self, "rate_hz", "prediction_horizon_s", "arrive_px", "lost_timeout_s")
+        positive(
+            self,
+            "rate_hz",
+            "prediction_horizon_s",
+            "arrive_px",
+            "lost_timeout_s",
+            "search_pan_speed_radps",
+            "search_turn_radps",
+            "search_timeout_s",
+            "prediction_max_enter_m",
+        )
 
     @property
     def period_s(self) -> float:
@@ -57,11 +89,13 @@ class MixerParams:
 @dataclass(frozen=True)
 class Goal:
     """What the mixer compares against: s* (8 features), the focal length to turn feature
-    errors into pixels, and the spiral's |α*| (rad) for the 1→2 transition."""
+    errors into pixels, the spiral's |α*| (rad) for the 1→2 transition, and the tag's size
+    (m) to place it from its image."""
 
     s_star: np.ndarray
     f_px: float
     alpha_star_rad: float
+    tag_size_m: float
 
 
 @dataclass(frozen=True)
@@ -69,7 +103,8 @@ class MixerInputs:
     """The latest of each input at a tick. ``ibvs_cmd`` is None (or NaN) when IBVS had no valid
     features; ``center`` is (d, θ) of O_s, NaN when there is no obstacle; ``head_pan`` the
     measured θ_p (rad); ``features`` the latest detection's s (None if never seen) and
-    ``tag_visible`` whether the latest detection saw the tag."""
+    ``tag_visible`` whether the latest detection saw the tag; ``odometry`` the wheel angles;
+    ``points`` the latest scan's returns in the robot frame (N, 2)."""
 
     t_s: float
     ibvs_cmd: np.ndarray | None
@@ -79,6 +114,8 @@ class MixerInputs:
     head_pan: float
     features: np.ndarray | None
     tag_visible: bool
+    odometry: Odometry | None = None
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 @dataclass(frozen=True)
@@ -87,8 +124,10 @@ class MixerState:
     last_ibvs: tuple[float, float, float] = (0.0, 0.0, 0.0)
     last_seen_s: float | None = None
     arrive_since_s: float | None = None
+    clear_since_s: float | None = None
     arrived: bool = False
     target_lost: bool = False
+    tag: TagEstimate = field(default_factory=TagEstimate)
 
 
 @dataclass(frozen=True)
@@ -104,11 +143,15 @@ class MixerOutput:
     target_lost: bool
     corner_error_px: float
     entered_spiral: bool
+    searching: bool = False
+    guard: bool = False
 
     @property
     def controller(self) -> str:
         if self.arrived or self.target_lost:
             return "stop"
+        if self.searching:
+            return "search"
         return "spiral" if self.mode == MODE_SPIRAL else "ibvs"
 
 
@@ -141,23 +184,38 @@ def _valid(cmd: np.ndarray | None) -> bool:
     return cmd is not None and bool(np.all(np.isfinite(cmd)))
 
 
+def _mode(machine_state: int) -> int:
+    return MODE_SPIRAL if machine_state in SPIRAL_STATES else MODE_IBVS
+
+
+def obstacle_ahead(inputs: MixerInputs, params: MixerParams, robot: Robot) -> bool:
+    """O_s in the corridor ahead, nearer than ``ibvs_safety_m`` (off when it is 0)."""
+    d, theta = inputs.center
+    half_width = robot.footprint_radius_m + params.corridor_margin_m
+    return params.ibvs_safety_m > 0 and in_corridor(d, theta, half_width, params.ibvs_safety_m)
+
+
 def next_state(
     state: int,
     inputs: MixerInputs,
     ibvs_cmd: tuple[float, float, float],
     params: MixerParams,
     goal: Goal,
+    robot: Robot | None = None,
 ) -> int:
     """One transition of the chosen criterion (App. F ``commandsMixer`` and
     ``commandsMixerComplex2``). Comparisons with a NaN distance are false, so no transition
-    fires on a missing centre, as in the seed."""
+    fires on a missing centre, as in the seed. With a ``robot``, an IBVS state also goes back
+    to the spiral when an obstacle comes ahead (``ibvs_safety_m``)."""
     d, theta = inputs.center
     if params.criterion == "prediction" and inputs.n_obstacles == 0:
         return 0
+    if state in (0, 3) and robot is not None and obstacle_ahead(inputs, params, robot):
+        return 1
     if state == 0:
         if params.criterion == "fixed":
             return 1 if d < params.fixed_enter_m else 0
-        if not math.isfinite(d):
+        if not math.isfinite(d) or d >= params.prediction_max_enter_m:
             return 0
         x0, y0 = d * math.cos(theta), d * math.sin(theta)
         x1, y1 = predicted_center(x0, y0, ibvs_cmd[0], ibvs_cmd[1], params.prediction_horizon_s)
@@ -167,21 +225,86 @@ def next_state(
         on_circle = abs(abs(theta) - abs(goal.alpha_star_rad))
         return 2 if on_circle < math.radians(params.on_spiral_tol_deg) else 1
     if state == 2:
-        return 3 if abs(inputs.head_pan) < math.radians(params.head_aligned_tol_deg) else 2
+        aligned = abs(inputs.head_pan) < math.radians(params.head_aligned_tol_deg)
+        seen = inputs.tag_visible or not params.fresh_features_only
+        return 3 if aligned and seen else 2
     exit_m = params.fixed_exit_m if params.criterion == "fixed" else params.prediction_exit_m
     return 0 if d > exit_m else 3
 
 
+def _leave_when_clear(
+    machine: int, state: MixerState, inputs: MixerInputs, params: MixerParams
+) -> tuple[int, float | None]:
+    """In a spiral state with no obstacle seen for ``clear_exit_s``: back to IBVS (state 0),
+    instead of standing on the spiral's zero command (off when ``clear_exit_s`` is 0)."""
+    if machine not in SPIRAL_STATES or math.isfinite(inputs.center[0]):
+        return machine, None
+    since = state.clear_since_s if state.clear_since_s is not None else inputs.t_s
+    if params.clear_exit_s > 0 and inputs.t_s - since >= params.clear_exit_s:
+        return 0, None
+    return machine, since
+
+
+def _search(
+    inputs: MixerInputs,
+    tag: TagEstimate,
+    lost_for_s: float,
+    machine: int,
+    params: MixerParams,
+    robot: Robot,
+) -> tuple[float | None, float | None]:
+    """The lost tag's search: (head target, base ω or None to leave the base alone).
+
+    First the head turns to where the tag should be; after ``search_after_s`` it sweeps the
+    pan range; once a sweep found nothing, in an IBVS state the base turns in place (towards
+    the estimate's side), the head straight. In a spiral state the spiral keeps the base."""
+    limit = robot.head_pan_limit_rad
+    side = 1.0
+    predicted = None
+    if tag.point is not None:
+        predicted = pan_towards(tag.point, robot.head_delta_m, limit)
+        side = 1.0 if tag.point[1] >= 0 else -1.0
+    if lost_for_s < params.search_after_s:
+        return (predicted if predicted is not None else inputs.head_pan), None
+    sweeping_s = lost_for_s - params.search_after_s
+    sweep_s = 4 * limit / params.search_pan_speed_radps  # out to one limit, across, back
+    if sweeping_s < sweep_s or machine in SPIRAL_STATES:
+        phase = (sweeping_s * params.search_pan_speed_radps / limit) % 4  # triangle wave
+        pan = side * limit * (phase if phase < 1 else 2 - phase if phase < 3 else phase - 4)
+        return pan, None
+    return 0.0, side * params.search_turn_radps
+
+
+def _limited(
+    v: float, omega: float, head_target: float, head_pan: float, params: MixerParams, robot: Robot
+) -> tuple[float, float, float]:
+    """Every command within the robot's limits (when ``limit_commands``)."""
+    if not params.limit_commands:
+        return v, omega, head_target
+    step = robot.head_max_pan_speed_radps * params.period_s
+    head = float(np.clip(head_target, head_pan - step, head_pan + step))
+    limit = robot.head_pan_limit_rad
+    return (
+        float(np.clip(v, -robot.max_linear_mps, robot.max_linear_mps)),
+        float(np.clip(omega, -robot.max_angular_radps, robot.max_angular_radps)),
+        float(np.clip(head, -limit, limit)),
+    )
+
+
 def step(
-    state: MixerState, inputs: MixerInputs, params: MixerParams, goal: Goal
+    state: MixerState,
+    inputs: MixerInputs,
+    params: MixerParams,
+    goal: Goal,
+    robot: Robot | None = None,
 ) -> tuple[MixerState, MixerOutput]:
-    """One mixer tick."""
+    """One mixer tick. Without a ``robot`` (its limits and geometry) only the thesis' laws
+    apply; the remedies that need the robot's geometry need it."""
+    features = inputs.features if inputs.tag_visible else None
     last_seen = state.last_seen_s if state.last_seen_s is not None else inputs.t_s
     if inputs.tag_visible:
         last_seen = inputs.t_s
-    error_px = corner_error_px(
-        inputs.features if inputs.tag_visible else None, goal.s_star, goal.f_px
-    )
+    error_px = corner_error_px(features, goal.s_star, goal.f_px)
     arrive_since = state.arrive_since_s
     if error_px < params.arrive_px:
         arrive_since = inputs.t_s if arrive_since is None else arrive_since
@@ -190,18 +313,36 @@ def step(
     arrived = state.arrived or (
         arrive_since is not None and inputs.t_s - arrive_since >= params.arrive_hold_s
     )
-    lost = state.target_lost or (not arrived and inputs.t_s - last_seen >= params.lost_timeout_s)
-    ibvs = tuple(float(c) for c in inputs.ibvs_cmd) if _valid(inputs.ibvs_cmd) else state.last_ibvs
+    lost_for = inputs.t_s - last_seen
+    searching = params.track_lost_tag and robot is not None
+    timeout = params.search_timeout_s if searching else params.lost_timeout_s
+    lost = state.target_lost or (not arrived and lost_for >= timeout)
+    fresh = inputs.tag_visible or not params.fresh_features_only
+    ibvs = tuple(float(c) for c in inputs.ibvs_cmd) if fresh and _valid(inputs.ibvs_cmd) else None
+    if ibvs is None and not params.fresh_features_only:
+        ibvs = state.last_ibvs  # the seed keeps acting on its last command
+    tag = state.tag
+    if robot is not None and inputs.odometry is not None:
+        tag = update_estimate(
+            state.tag,
+            inputs.t_s,
+            inputs.odometry,
+            features,
+            inputs.head_pan,
+            goal.tag_size_m,
+            robot,
+        )
     new = replace(
         state,
-        last_ibvs=ibvs,
+        last_ibvs=ibvs or state.last_ibvs,
         last_seen_s=last_seen,
         arrive_since_s=arrive_since,
         arrived=arrived,
         target_lost=lost,
+        tag=tag,
     )
     if arrived or lost:
-        return new, MixerOutput(
+        out = MixerOutput(
             0.0,
             0.0,
             inputs.head_pan,
@@ -212,19 +353,42 @@ def step(
             error_px,
             False,
         )
-    machine = next_state(state.state, inputs, ibvs, params, goal)
-    new = replace(new, state=machine)
+        return new, out
+    machine = next_state(state.state, inputs, ibvs or (0.0, 0.0, 0.0), params, goal, robot)
+    machine, clear_since = _leave_when_clear(machine, state, inputs, params)
+    new = replace(new, state=machine, clear_since_s=clear_since)
     mode = _mode(machine)
-    if mode == MODE_SPIRAL and _valid(inputs.spiral_cmd):
-        v, omega, omega_p = (float(c) for c in inputs.spiral_cmd)
-    elif mode == MODE_SPIRAL:
-        v, omega, omega_p = 0.0, 0.0, 0.0
-    else:
+    if mode == MODE_SPIRAL:
+        v, omega, omega_p = (
+            (float(c) for c in inputs.spiral_cmd) if _valid(inputs.spiral_cmd) else (0.0, 0.0, 0.0)
+        )
+    elif ibvs is not None:
         v, omega, omega_p = ibvs
+    else:
+        v, omega, omega_p = 0.0, 0.0, 0.0  # no fresh features: IBVS has nothing to say
     head_target = inputs.head_pan + omega_p * params.period_s  # App. F: θ_p += ω_p/hz
+    in_search = searching and features is None
+    if in_search:
+        pan, turn = _search(inputs, tag, lost_for, machine, params, robot)
+        head_target = pan if pan is not None else head_target
+        if turn is not None:
+            v, omega = 0.0, turn
+    guarded = False
+    if params.guard and robot is not None:
+        guarded = forward_blocked(
+            inputs.points,
+            v,
+            omega,
+            robot.footprint_radius_m,
+            params.guard_margin_m,
+            robot.max_linear_accel_mps2,
+            params.guard_latency_s,
+        )
+        v = 0.0 if guarded else v
+    if robot is not None:
+        v, omega, head_target = _limited(v, omega, head_target, inputs.head_pan, params, robot)
     entered = machine in SPIRAL_STATES and state.state not in SPIRAL_STATES
-    return new, MixerOutput(v, omega, head_target, machine, mode, False, False, error_px, entered)
-
-
-def _mode(machine_state: int) -> int:
-    return MODE_SPIRAL if machine_state in SPIRAL_STATES else MODE_IBVS
+    out = MixerOutput(
+        v, omega, head_target, machine, mode, False, False, error_px, entered, in_search, guarded
+    )
+    return new, out

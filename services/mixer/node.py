@@ -1,7 +1,8 @@
-"""mixer: NS/ibvs/cmd, NS/spiral/cmd, NS/joint_states, NS/spiral/center, NS/spiral/nbObst and
-NS/ibvs/vf → NS/mobile_base_controller/cmd_vel, NS/head_controller/command, NS/mix/mode and
-NS/mix/status, at rate_hz (thesis §3.2, App. F; SPEC §3.4). Realtime: on its own timer;
-lockstep: once per tick, when every input due at that tick has arrived."""
+"""mixer: NS/ibvs/cmd, NS/spiral/cmd, NS/joint_states, NS/spiral/center, NS/spiral/nbObst,
+NS/ibvs/vf and NS/scan_raw (its guard) → NS/mobile_base_controller/cmd_vel,
+NS/head_controller/command, NS/mix/mode and NS/mix/status, at rate_hz (thesis §3.2, App. F;
+SPEC §3.4). Realtime: on its own timer; lockstep: once per tick, when every input due at that
+tick has arrived."""
 
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from common.messages import (
     JointState,
     JointTrajectory,
     JointTrajectoryPoint,
+    LaserScan,
     MixStatus,
     Time,
     Twist,
@@ -36,6 +38,8 @@ from services.mixer.criteria import (
     MixerState,
     step,
 )
+from services.mixer.guard import scan_points
+from services.mixer.tracking import Odometry
 from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
 from services.spiral.law import SpiralParams
 
@@ -69,6 +73,8 @@ class Latest:
     head_pan: float = 0.0
     features: np.ndarray | None = None
     visible: bool = False
+    odometry: Odometry | None = None
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     scan_stamp_ns: int = -1  # of the spiral command in hand: the scan it came from
     image_stamp_ns: int = -1  # of the IBVS command in hand: the image it came from
     state: MixerState = field(default_factory=MixerState)
@@ -79,7 +85,10 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
     target = load_target(args.target)
     spiral = params_mod.load(SpiralParams, SPIRAL_PARAMS_FILE, args.spiral_set, args.profile)
     goal = Goal(
-        target.reference_features(robot), robot.camera_f_px, math.radians(spiral.alpha_star_deg)
+        target.reference_features(robot),
+        robot.camera_f_px,
+        math.radians(spiral.alpha_star_deg),
+        target.size,
     )
     outputs = {
         name: node.publisher(name) for name in ("mix_mode", "mix_status", "head_command", "cmd_vel")
@@ -103,6 +112,19 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
 
     def on_joints(msg: JointState) -> None:
         latest.head_pan = msg.position_of(robot.head_pan_joint)
+        latest.odometry = Odometry(
+            msg.position_of(robot.wheel_left_joint), msg.position_of(robot.wheel_right_joint)
+        )
+
+    def on_laser(msg: LaserScan) -> None:
+        latest.points = scan_points(
+            msg.ranges,
+            msg.angle_min,
+            msg.angle_increment,
+            msg.range_min,
+            msg.range_max,
+            robot.laser_x_m,
+        )
 
     def on_features(msg: Float32MultiArray) -> None:
         s = np.asarray(msg.data)
@@ -121,8 +143,10 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             latest.head_pan,
             latest.features,
             latest.visible,
+            latest.odometry,
+            latest.points,
         )
-        latest.state, out = step(latest.state, inputs, params, goal)
+        latest.state, out = step(latest.state, inputs, params, goal, robot)
         header = Header.at(stamp_ns)
         outputs["mix_mode"].put(Int32(header, out.mode))
         outputs["mix_status"].put(
@@ -135,7 +159,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
                 out.target_lost,
                 latest.center[0],
                 out.corner_error_px,
-                False,
+                out.guard,
                 latest.scan_stamp_ns,
                 latest.image_stamp_ns,
             )
@@ -152,6 +176,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
     node.on("nb_obst", on_count)
     node.on("joint_states", on_joints)
     node.on("vf", on_features)
+    node.on("scan", on_laser)
     node.trigger(
         tick,
         period_s=params.period_s,
@@ -163,6 +188,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             "spiral_cmd": on_scan,
             "spiral_center": on_scan,
             "nb_obst": on_scan,
+            "scan": on_scan,
         },
     )
 

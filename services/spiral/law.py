@@ -15,6 +15,7 @@ import numpy as np
 from common.params import ParamError, positive
 
 SIDES = ("fixed", "towards_target")
+HEAD_DEPTHS = ("fixed", "tag_size")
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
 
@@ -30,6 +31,7 @@ class SpiralParams:
     lambda_head: float
     head_depth_m: float
     side: str
+    head_depth: str
     limit_omega: bool
     hold_stale_features: bool
 
@@ -37,6 +39,8 @@ class SpiralParams:
         positive(self, "d_star_m", "lambda_s", "head_depth_m")
         if self.side not in SIDES:
             raise ParamError(f"parameter 'side': expected one of {', '.join(SIDES)}")
+        if self.head_depth not in HEAD_DEPTHS:
+            raise ParamError(f"parameter 'head_depth': expected one of {', '.join(HEAD_DEPTHS)}")
 
 
 @dataclass(frozen=True)

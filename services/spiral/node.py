@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.camera import depth_from_tag
+from common.goal import load_target
 from common.lockstep import every_tick, on_image, on_scan, previous_tick
 from common.messages import Float32MultiArray, Int32, JointState
 from common.node import Node, Service, run_service
@@ -34,6 +36,7 @@ class SpiralInputs:
     d: float = math.nan
     theta: float = math.nan
     y0: float | None = None
+    depth_m: float | None = None  # the tag's, from its size; None: the fixed head_depth_m
     head_pan: float = 0.0
     mode: int = MODE_IBVS
     law: SpiralLatch | None = None
@@ -50,6 +53,7 @@ def spiral_command(
         omega = float(np.clip(omega, -robot.max_angular_radps, robot.max_angular_radps))
     omega_p = 0.0
     if inputs.y0 is not None:
+        depth = inputs.depth_m if inputs.depth_m is not None else params.head_depth_m
         omega_p = head_omega(
             inputs.y0,
             inputs.head_pan,
@@ -57,7 +61,7 @@ def spiral_command(
             omega,
             params.lambda_head,
             robot.head_delta_m,
-            params.head_depth_m,
+            depth,
         )
     return inputs.law.v, omega, omega_p
 
@@ -68,8 +72,18 @@ def target_side(inputs: SpiralInputs) -> float:
     return 1.0 if bearing >= 0 else -1.0
 
 
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target",
+        required=True,
+        metavar="SCENARIO",
+        help="scenario file whose [target] gives the tag's size",
+    )
+
+
 def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
     robot = load_robot()
+    target = load_target(args.target)
     cmd_out = node.publisher("spiral_cmd")
     inputs = SpiralInputs()
     stamp: list = [None]
@@ -82,6 +96,8 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
         s = np.asarray(msg.data)
         if np.all(np.isfinite(s)):
             inputs.y0 = mean_column(s)
+            if params.head_depth == "tag_size":
+                inputs.depth_m = depth_from_tag(s, target.size)
         elif not params.hold_stale_features:
             inputs.y0 = None
 
@@ -113,7 +129,7 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
     )
 
 
-SERVICE = Service("spiral", __doc__.split("\n")[0], SpiralParams, PARAMS_FILE, build)
+SERVICE = Service("spiral", __doc__.split("\n")[0], SpiralParams, PARAMS_FILE, build, add_args)
 
 
 def main(argv: list[str] | None = None) -> int:

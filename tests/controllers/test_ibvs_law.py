@@ -8,6 +8,7 @@ import pytest
 from common import params
 from common.camera import (
     corners_to_features,
+    depth_from_tag,
     project,
     reference_features,
     tag_corners_world,
@@ -17,7 +18,6 @@ from common.robot import load_robot
 from services.ibvs.law import (
     PARAMS_FILE,
     IbvsParams,
-    depth_from_tag,
     ibvs_command,
     interaction_matrix,
     robot_jacobian,

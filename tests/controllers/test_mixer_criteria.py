@@ -1,4 +1,6 @@
-"""The mixer's state machine (App. F) as a pure step: every transition of both criteria."""
+"""The mixer's state machine (App. F) as a pure step: every transition of both criteria, with
+the thesis profile's parameters (the default profile's remedies are tested in
+test_mixer_remedies.py)."""
 
 import itertools
 import math
@@ -18,10 +20,10 @@ from services.mixer.criteria import (
     step,
 )
 
-FIXED = params.load(MixerParams, PARAMS_FILE, {"criterion": "fixed"})
-PREDICTION = params.load(MixerParams, PARAMS_FILE, {"criterion": "prediction"})
+FIXED = params.load(MixerParams, PARAMS_FILE, {"criterion": "fixed"}, profile="thesis")
+PREDICTION = params.load(MixerParams, PARAMS_FILE, {"criterion": "prediction"}, profile="thesis")
 S_STAR = np.array([-0.2, 0.2, -0.2, -0.2, 0.2, -0.2, 0.2, 0.2])
-GOAL = Goal(S_STAR, 522.19, math.pi / 2)
+GOAL = Goal(S_STAR, 522.19, math.pi / 2, 0.5)
 FORWARD = (0.3, 0.0, 0.0)  # an IBVS command driving straight ahead
 SPIRAL_CMD = np.array([0.2, 0.5, 0.1])
 NAN2 = (math.nan, math.nan)

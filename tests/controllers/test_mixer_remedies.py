@@ -1,0 +1,259 @@
+"""The default profile's remedies (SPEC §3.5), each alone, on the pure mixer step."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common import params
+from common.camera import corners_to_features, project, tag_corners_world, world_to_camera
+from common.robot import load_robot
+from services.mixer.criteria import (
+    PARAMS_FILE,
+    Goal,
+    MixerInputs,
+    MixerParams,
+    MixerState,
+    next_state,
+    step,
+)
+from services.mixer.guard import forward_blocked, scan_points
+from services.mixer.tracking import (
+    Odometry,
+    TagEstimate,
+    base_motion,
+    move_point,
+    pan_towards,
+    tag_in_robot_frame,
+    update_estimate,
+)
+
+ROBOT = load_robot()
+DEFAULT = params.load(MixerParams, PARAMS_FILE, {"criterion": "fixed"})
+THESIS = params.load(MixerParams, PARAMS_FILE, {"criterion": "fixed"}, profile="thesis")
+TAG, TAG_YAW, TAG_SIZE = np.array([4.0, 1.0, 1.1]), math.pi, 0.5
+S_STAR = np.array([-0.2, 0.2, -0.2, -0.2, 0.2, -0.2, 0.2, 0.2])
+GOAL = Goal(S_STAR, ROBOT.camera_f_px, math.pi / 2, TAG_SIZE)
+NAN2 = (math.nan, math.nan)
+
+
+def features_from(x: float, y: float, heading: float, pan: float) -> np.ndarray:
+    """The tag's 8 features seen by the robot at (x, y, heading) with its head at ``pan``."""
+    d = ROBOT.head_delta_m
+    camera = np.array(
+        [x + d * math.cos(heading), y + d * math.sin(heading), ROBOT.camera_z_m, heading + pan]
+    )
+    pixels = project(
+        world_to_camera(tag_corners_world(TAG, TAG_YAW, TAG_SIZE), camera),
+        ROBOT.camera_f_px,
+        ROBOT.camera_cx_px,
+        ROBOT.camera_cy_px,
+    )
+    return corners_to_features(pixels, ROBOT.camera_f_px, ROBOT.camera_cx_px, ROBOT.camera_cy_px)
+
+
+def wheels_for(forward: float, turn: float, start: Odometry) -> Odometry:
+    half = turn * ROBOT.wheel_separation_m / 2
+    return Odometry(
+        start.left_rad + (forward - half) / ROBOT.wheel_radius_m,
+        start.right_rad + (forward + half) / ROBOT.wheel_radius_m,
+    )
+
+
+def inputs(
+    t=0.0,
+    center=NAN2,
+    n=0,
+    head=0.0,
+    ibvs=(0.3, 0.0, 0.0),
+    spiral=(0.2, 0.4, 0.0),
+    features=None,
+    visible=False,
+    odometry=None,
+    points=None,
+) -> MixerInputs:
+    return MixerInputs(
+        t,
+        np.array(ibvs),
+        np.array(spiral),
+        center,
+        n,
+        head,
+        features,
+        visible,
+        odometry,
+        np.zeros((0, 2)) if points is None else points,
+    )
+
+
+def test_the_tag_is_placed_in_the_robot_frame_from_its_image() -> None:
+    for pan in (0.0, 0.3, -0.2):
+        point = tag_in_robot_frame(
+            features_from(0.0, 0.0, 0.0, pan), pan, TAG_SIZE, ROBOT.head_delta_m
+        )
+        assert point == pytest.approx((TAG[0], TAG[1]), abs=0.1)  # fronto-parallel depth
+
+
+def test_odometry_carries_the_estimate_along_the_base_motion() -> None:
+    start = Odometry(1.0, 2.0)
+    moved = wheels_for(0.5, 0.4, start)
+    assert base_motion(start, moved, ROBOT) == pytest.approx((0.5, 0.4))
+    # the base moved 0.5 m along an arc turning by 0.4 rad: where is (4, 1) now?
+    x, y = move_point((4.0, 1.0), 0.5, 0.4)
+    c, s = math.cos(0.2), math.sin(0.2)
+    base = np.array([0.5 * c, 0.5 * s])
+    world = np.array([4.0, 1.0]) - base
+    expected = (
+        math.cos(0.4) * world[0] + math.sin(0.4) * world[1],
+        -math.sin(0.4) * world[0] + math.cos(0.4) * world[1],
+    )
+    assert (x, y) == pytest.approx(expected)
+
+
+def test_tag_lost_while_the_base_turns_sends_the_head_to_the_predicted_bearing() -> None:
+    odometry = Odometry(0.0, 0.0)
+    seen = features_from(0.0, 0.0, 0.0, 0.0)
+    state, out = step(
+        MixerState(state=2),
+        inputs(0.0, (0.75, math.pi / 2), 1, features=seen, visible=True, odometry=odometry),
+        DEFAULT,
+        GOAL,
+        ROBOT,
+    )
+    bearing_before = math.atan2(TAG[1], TAG[0] - ROBOT.head_delta_m)
+    turned = wheels_for(0.0, -0.5, odometry)  # the base turned 0.5 rad to the right
+    state, out = step(
+        state, inputs(0.3, (0.75, math.pi / 2), 1, odometry=turned), DEFAULT, GOAL, ROBOT
+    )
+    assert out.controller == "search"
+    predicted = pan_towards(
+        move_point((TAG[0], TAG[1]), 0.0, -0.5), ROBOT.head_delta_m, ROBOT.head_pan_limit_rad
+    )
+    assert predicted > bearing_before + 0.4  # the head must turn left to keep the tag
+    step_limit = ROBOT.head_max_pan_speed_radps * DEFAULT.period_s
+    assert out.head_target == pytest.approx(min(predicted, step_limit), abs=0.05)
+
+
+def test_search_sweeps_then_turns_the_base_and_only_then_gives_up() -> None:
+    state, _ = step(
+        MixerState(),
+        inputs(0.0, features=S_STAR, visible=True, odometry=Odometry(0, 0)),
+        DEFAULT,
+        GOAL,
+        ROBOT,
+    )
+    controllers, turns = set(), []
+    t = 0.0
+    while t < DEFAULT.search_timeout_s - 0.1:
+        t += 0.1
+        state, out = step(state, inputs(t, odometry=Odometry(0, 0)), DEFAULT, GOAL, ROBOT)
+        controllers.add(out.controller)
+        turns.append(out.omega)
+        assert not out.target_lost and out.v == 0.0  # no stale IBVS motion
+    assert controllers == {"search"}
+    assert turns[0] == 0.0 and abs(turns[-1]) == pytest.approx(DEFAULT.search_turn_radps)
+    state, out = step(
+        state, inputs(DEFAULT.search_timeout_s, odometry=Odometry(0, 0)), DEFAULT, GOAL, ROBOT
+    )
+    assert out.target_lost
+
+
+def test_the_thesis_profile_acts_on_stale_commands_and_gives_up_at_the_timeout() -> None:
+    state, _ = step(MixerState(), inputs(0.0, features=S_STAR, visible=True), THESIS, GOAL, ROBOT)
+    state, out = step(state, inputs(1.0, ibvs=(math.nan,) * 3), THESIS, GOAL, ROBOT)
+    assert out.v == 0.3 and out.controller == "ibvs"
+    state, out = step(state, inputs(THESIS.lost_timeout_s), THESIS, GOAL, ROBOT)
+    assert out.target_lost
+
+
+def test_stale_features_do_not_move_the_base_nor_end_the_spiral() -> None:
+    _, out = step(MixerState(), inputs(0.0, ibvs=(math.nan,) * 3), DEFAULT, GOAL, ROBOT)
+    assert (out.v, out.omega) == (0.0, 0.0)
+    aligned_but_lost = inputs(0.0, (0.75, math.pi / 2), 1, head=0.0, visible=False)
+    assert next_state(2, aligned_but_lost, (0, 0, 0), DEFAULT, GOAL, ROBOT) == 2
+    assert next_state(2, aligned_but_lost, (0, 0, 0), THESIS, GOAL, ROBOT) == 3
+
+
+def test_an_obstacle_ahead_in_state_3_sends_back_to_the_spiral() -> None:
+    ahead = inputs(center=(0.4, 0.1), n=1)
+    assert next_state(3, ahead, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 1
+    assert next_state(3, ahead, (0.3, 0, 0), THESIS, GOAL, ROBOT) == 3
+    beside = inputs(center=(0.75, math.pi / 2), n=1)
+    assert next_state(3, beside, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 3
+
+
+def test_no_obstacle_left_ends_the_spiral_after_clear_exit_s() -> None:
+    turned = {"features": S_STAR + 0.05, "visible": True, "head": 0.5}  # not aligned: in 2
+    state, out = step(MixerState(state=2), inputs(0.0, **turned), DEFAULT, GOAL, ROBOT)
+    assert out.state == 2
+    state, out = step(state, inputs(DEFAULT.clear_exit_s, **turned), DEFAULT, GOAL, ROBOT)
+    assert out.state == 0
+    _, out = step(MixerState(state=2), inputs(50.0, **turned), THESIS, GOAL, ROBOT)
+    assert out.state == 2
+
+
+def test_prediction_enters_only_when_near() -> None:
+    prediction = params.replace(DEFAULT, criterion="prediction")
+    far, near = inputs(center=(2.5, 0.0), n=1), inputs(center=(1.2, 0.0), n=1)
+    assert next_state(0, far, (0.3, 0, 0), prediction, GOAL, ROBOT) == 0
+    assert next_state(0, near, (0.3, 0, 0), prediction, GOAL, ROBOT) == 1
+    thesis = params.replace(THESIS, criterion="prediction")
+    assert next_state(0, far, (0.3, 0, 0), thesis, GOAL, ROBOT) == 1
+
+
+def wall_points(x: float) -> np.ndarray:
+    """A wall across the path at ``x`` (m), as laser returns."""
+    return np.column_stack([np.full(41, x), np.linspace(-1, 1, 41)])
+
+
+def test_guard_blocks_forward_motion_into_what_the_laser_sees() -> None:
+    r, margin = ROBOT.footprint_radius_m, DEFAULT.guard_margin_m
+    args = (r, margin, ROBOT.max_linear_accel_mps2, DEFAULT.guard_latency_s)
+    assert forward_blocked(wall_points(r + 0.1), 0.3, 0.0, *args)
+    assert not forward_blocked(wall_points(1.5), 0.3, 0.0, *args)
+    assert not forward_blocked(wall_points(r + 0.1), 0.0, 0.5, *args)  # turning in place
+    assert not forward_blocked(-wall_points(r + 0.02), 0.3, 0.0, *args)  # leaving it behind
+    _, out = step(
+        MixerState(),
+        inputs(features=S_STAR, visible=True, points=wall_points(r + 0.1)),
+        DEFAULT,
+        GOAL,
+        ROBOT,
+    )
+    assert out.guard and out.v == 0.0
+    _, out = step(
+        MixerState(),
+        inputs(features=S_STAR, visible=True, points=wall_points(r + 0.1)),
+        THESIS,
+        GOAL,
+        ROBOT,
+    )
+    assert not out.guard and out.v == 0.3
+
+
+def test_scan_points_are_in_the_robot_frame() -> None:
+    ranges = np.array([1.0, np.inf, np.nan, 0.01, 2.0])
+    points = scan_points(ranges, -math.pi / 2, math.pi / 4, 0.05, 10.0, ROBOT.laser_x_m)
+    assert points == pytest.approx(
+        np.array([[ROBOT.laser_x_m, -1.0], [ROBOT.laser_x_m, 2.0]]), abs=1e-9
+    )
+
+
+def test_every_command_within_the_robots_limits() -> None:
+    wild = inputs(features=S_STAR, visible=True, ibvs=(3.0, -4.0, 9.0))
+    _, out = step(MixerState(), wild, DEFAULT, GOAL, ROBOT)
+    assert abs(out.v) <= ROBOT.max_linear_mps and abs(out.omega) <= ROBOT.max_angular_radps
+    assert abs(out.head_target) <= ROBOT.head_max_pan_speed_radps * DEFAULT.period_s + 1e-12
+    _, out = step(MixerState(), wild, THESIS, GOAL, ROBOT)
+    assert out.v == 3.0
+
+
+def test_estimate_without_features_follows_the_odometry() -> None:
+    start = update_estimate(
+        TagEstimate(), 0.0, Odometry(0, 0), features_from(0.0, 0.0, 0.0, 0.0), 0.0, TAG_SIZE, ROBOT
+    )
+    later = update_estimate(
+        start, 1.0, wheels_for(1.0, 0.0, Odometry(0, 0)), None, 0.0, TAG_SIZE, ROBOT
+    )
+    assert later.point == pytest.approx((TAG[0] - 1.0, TAG[1]), abs=0.02)
+    assert later.seen_s == 0.0
