@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "up": ("deploy.supervise", "start the router and every service under supervisord"),
     "down": ("deploy.supervise", "stop what `up` started"),
     "status": ("deploy.supervise", "show the supervised services"),
+    "router": ("deploy.router", "a standalone Zenoh router (default tcp/0.0.0.0:7447)"),
     "list": ("deploy.inspect", "list live services and their keys"),
     "echo": ("deploy.inspect", "print the decoded messages of a key"),
     "hz": ("deploy.inspect", "print the rate of a key"),

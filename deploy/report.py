@@ -20,6 +20,7 @@ from sim_bridge.world import obstacle_parts
 CONTROLLER_COLOURS = {"ibvs": "tab:blue", "spiral": "tab:orange", "stop": "tab:gray"}
 OBSTACLE_COLOUR = "#8c6d4f"
 MAP_MIN_SPAN_M = 3.0
+MAP_MARGIN_M = 0.3
 
 
 def draw_obstacles(ax: Any, scenario: Scenario) -> None:
@@ -134,12 +135,15 @@ def draw_timeline(axes: Any, record: Record) -> None:
         ax.grid(alpha=0.3)
 
 
-def _at_least(ax: Any, span_m: float) -> None:
-    """Widen the map's y range to ``span_m`` so a straight path still shows its surroundings."""
-    low, high = ax.get_ylim()
-    if high - low < span_m:
-        middle = (low + high) / 2
-        ax.set_ylim(middle - span_m / 2, middle + span_m / 2)
+def _frame_map(ax: Any, span_m: float, margin_m: float) -> None:
+    """Equal scales, the data plus a margin, and at least ``span_m`` of y so that a straight
+    path still shows its surroundings."""
+    ax.autoscale_view()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    middle, half = (y0 + y1) / 2, max(y1 - y0, span_m) / 2
+    ax.set_xlim(x0 - margin_m, x1 + margin_m)
+    ax.set_ylim(middle - half - margin_m, middle + half + margin_m)
+    ax.set_aspect("equal", adjustable="box")
 
 
 def write_report(
@@ -151,13 +155,12 @@ def write_report(
     draw_obstacles(ax_map, scenario)
     draw_tag(ax_map, scenario)
     draw_path(ax_map, record, robot)
-    ax_map.set_aspect("equal", adjustable="datalim")
-    ax_map.autoscale_view()
-    _at_least(ax_map, MAP_MIN_SPAN_M)
+    _frame_map(ax_map, MAP_MIN_SPAN_M, MAP_MARGIN_M)
     ax_map.grid(alpha=0.3)
     ax_map.set_xlabel("x (m)")
     ax_map.set_ylabel("y (m)")
-    ax_map.legend(loc="upper left", fontsize=8)
+    if ax_map.get_legend_handles_labels()[0]:
+        ax_map.legend(loc="upper left", fontsize=8)
     ttg = result.get("time_to_goal_s")
     ax_map.set_title(
         f"{scenario.name} — {result['criterion']}, {result['profile']} profile, "
