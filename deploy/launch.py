@@ -26,6 +26,8 @@ import zenoh
 log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 5.0
+SERVICE_ENTRY = (sys.executable, "-m", "deploy.services")  # then the service's name and flags
+COMPOSE_ENTRY = (sys.executable, "-m", "deploy.compose")
 LINK_FLAGS = {
     "client": ["--mode", "client"],
     "peer": ["--mode", "peer", "--listen", "tcp/127.0.0.1:0"],
@@ -75,9 +77,7 @@ def service_command(
     (every message through the router) or as a peer (the router introduces the peers, which
     then talk directly over loopback: half the hops)."""
     command = [
-        sys.executable,
-        "-m",
-        "deploy.services",
+        *SERVICE_ENTRY,
         name,
         "--namespace",
         namespace,
@@ -142,6 +142,19 @@ class Processes:
         for log_file in self._logs:
             log_file.close()
         self._logs.clear()
+
+    def peak_rss_mb(self) -> dict[str, float]:
+        """Each live process's peak resident memory (MiB, Linux's VmHWM)."""
+        peaks = {}
+        for name, proc in self.procs.items():
+            try:
+                status = Path(f"/proc/{proc.pid}/status").read_text()
+            except OSError:
+                continue
+            for line in status.splitlines():
+                if line.startswith("VmHWM:"):
+                    peaks[name] = round(int(line.split()[1]) / 1024, 1)
+        return peaks
 
     @property
     def pids(self) -> list[int]:

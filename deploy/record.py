@@ -54,6 +54,15 @@ class Record:
     scan_stamps: set[int] = field(default_factory=set)
     image_stamps: set[int] = field(default_factory=set)
     dropped: int = 0
+    first_truth_wall: float | None = None
+    last_truth_wall: float | None = None
+
+    @property
+    def stepping_wall_s(self) -> float:
+        """Wall time from the first truth to the last: the sim's clock running."""
+        if self.first_truth_wall is None or self.last_truth_wall is None:
+            return 0.0
+        return self.last_truth_wall - self.first_truth_wall
 
     @property
     def sim_time_s(self) -> float:
@@ -105,7 +114,10 @@ class Recorder:
 
         return on_sample
 
-    def _truth(self, msg, _wall: float) -> None:
+    def _truth(self, msg, wall: float) -> None:
+        if self.record.first_truth_wall is None:
+            self.record.first_truth_wall = wall
+        self.record.last_truth_wall = wall
         x, y, yaw = msg.pose
         v, omega = msg.velocity
         t = msg.header.stamp.s
@@ -281,6 +293,7 @@ def metrics(
     goal_pose: tuple[float, float, float],
     dropped: dict[str, int],
     wall_s: float,
+    rss_mb: dict[str, float] | None = None,
     error: str | None = None,
 ) -> dict[str, Any]:
     """``metrics.json`` (SPEC §7)."""
@@ -302,6 +315,9 @@ def metrics(
         "time_to_goal_s": round(record.arrived_t, 3) if outcome == "arrived" else None,
         "sim_time_s": round(record.sim_time_s, 3),
         "wall_time_s": round(wall_s, 2),
+        "real_time_factor": round(record.sim_time_s / record.stepping_wall_s, 3)
+        if record.stepping_wall_s > 0
+        else None,
         "path_length_m": round(path_length_m(truth), 3),
         "min_clearance_m": round(min(clearances), 3) if clearances else None,
         "collisions": contact_episodes(truth),
@@ -314,4 +330,5 @@ def metrics(
         "deadline_misses": record.deadline_misses,
         "dropped_messages": {**dropped, "recorder": record.dropped},
         "latency_ms": latencies_ms(record),
+        "rss_mb": rss_mb or {},
     }

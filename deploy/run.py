@@ -1,5 +1,5 @@
 """``reactive-nav run``: one scenario end to end. A Zenoh router hosted in this process, every
-service as its own process, progress on the terminal, and at
+service as its own process (or all in one with ``--compose``), progress on the terminal, and at
 the end ``metrics.json`` and ``report.png`` (SPEC §7). Exit status 0 iff the robot arrived."""
 
 from __future__ import annotations
@@ -23,7 +23,15 @@ from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
 from common.robot import load_robot
 from common.topics import DEFAULT_NAMESPACE, check_namespace, info_key, liveliness_key
-from deploy.launch import Processes, endpoint, free_port, router_config, service_command
+from deploy.launch import (
+    COMPOSE_ENTRY,
+    SERVICE_ENTRY,
+    Processes,
+    endpoint,
+    free_port,
+    router_config,
+    service_command,
+)
 from deploy.record import Recorder, metrics, write_trace
 from deploy.services import CONTROLLERS, SERVICE_MODULES
 from services.mixer.criteria import CRITERIA
@@ -54,6 +62,7 @@ class RunConfig:
     progress: bool = True
     report: bool = True
     max_sim_s: float | None = None  # end the run (as a timeout) sooner than the scenario's
+    compose: bool = False  # every service in one process over one Zenoh session
 
 
 def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
@@ -88,6 +97,18 @@ def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dic
         )
         for name in SERVICE_MODULES
     }
+
+
+def start_services(processes: Processes, commands: dict[str, list[str]], config: RunConfig) -> None:
+    """Each service its own process, or (``compose``) all of them in one."""
+    if not config.compose:
+        for name, command in commands.items():
+            processes.start(name, command)
+        return
+    flags = {name: command[len(SERVICE_ENTRY) + 1 :] for name, command in commands.items()}
+    spec = config.out / "compose.json"
+    spec.write_text(json.dumps({"services": flags}, indent=2) + "\n")
+    processes.start("composed", [*COMPOSE_ENTRY, "--spec", str(spec)])
 
 
 def query_dropped(session: zenoh.Session, namespace: str) -> dict[str, int]:
@@ -149,9 +170,9 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
         dropped: dict[str, int] = {}
+        rss_mb: dict[str, float] = {}
         try:
-            for name, command in commands.items():
-                processes.start(name, command)
+            start_services(processes, commands, config)
             missing = liveliness.wait_for(
                 SERVICE_MODULES, START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
             )
@@ -160,6 +181,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
             outcome = watch(recorder, processes, timeout_s, wake, config.progress)
             dropped = query_dropped(session, config.namespace)
+            rss_mb = processes.peak_rss_mb()
         except (KeyboardInterrupt, StopRequested):
             error = "interrupted"
             log.warning("interrupted: stopping every service")
@@ -182,6 +204,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         goal_pose=target.goal_base_pose(robot),
         dropped=dropped,
         wall_s=time.monotonic() - started,
+        rss_mb=rss_mb,
         error=error,
     )
     (config.out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
@@ -238,6 +261,11 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         help="a service's parameter (repeatable)",
     )
     parser.add_argument(
+        "--compose",
+        action="store_true",
+        help="every service in one process over one Zenoh session (like ROS 2 composition)",
+    )
+    parser.add_argument(
         "--max-sim-s",
         type=float,
         metavar="S",
@@ -265,6 +293,7 @@ def main(argv: Sequence[str], command: str = "run") -> int:
         args.port,
         args.overrides,
         max_sim_s=args.max_sim_s,
+        compose=args.compose,
     )
     try:
         result = run_scenario(config)

@@ -1,0 +1,344 @@
+"""``reactive-nav bench [--json FILE]`` (``make bench``): the figures of docs/performance.md,
+printed as a table and written as JSON. Times in milliseconds; medians and percentiles over many
+calls, never a single timing (the machine is shared). Benchmark figures for people to read and
+compare: nothing here passes or fails.
+
+Sections: each stage's pure algorithm; one sim tick; one Zenoh hop between two processes and the
+scan throughput; the real pipeline's scan→cmd_vel and image→cmd_vel latencies in realtime; the
+lockstep real-time factor with one process per service and composed; peak memory per process;
+and the wall time of the whole suite (``--no-suite`` to skip it: it takes minutes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from common import params
+from common.camera import corners_to_features
+from common.liveliness import Liveliness
+from common.messages import Header, Image, LaserScan, Twist
+from common.robot import load_robot
+from common.topics import liveliness_key
+from deploy import bench_hop
+from deploy.launch import endpoint, free_port, router_config
+from deploy.run import RunConfig, run_scenario
+from deploy.suite import run_suite
+from services.detector.detection import (
+    PARAMS_FILE as DETECTOR_FILE,
+)
+from services.detector.detection import (
+    DetectorParams,
+    detect_tag,
+    make_detector,
+    to_gray,
+)
+from services.ibvs.law import PARAMS_FILE as IBVS_FILE
+from services.ibvs.law import IbvsParams, ibvs_command
+from services.laser_processing.bench import bench as bench_laser
+from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
+from services.mixer.criteria import Goal, MixerInputs, MixerParams, MixerState, step
+from services.mixer.tracking import Odometry
+from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
+from services.spiral.law import SpiralParams, head_omega, latch, spiral_omega
+from sim_bridge.bench import bench_tick
+from sim_bridge.params import load_sim_params
+from sim_bridge.scenario import catalogue, load_scenario
+from sim_bridge.sim import Simulation
+
+BENCH_SCENE = "armchair"
+CALLS = 1000
+HOP_COUNT = 500
+HOP_PERIOD_S = 0.01  # between rounds of (twist, scan, image): no queueing in the figures
+MATCH_POLL_S = 0.01
+THROUGHPUT_S = 2.0
+START_TIMEOUT_S = 60.0
+TARGETS = {  # issue 5's targets on this 2-core machine, for the table
+    "laser_processing_ms": "<= 0.3 median",
+    "laser_seed_ratio": ">= 50",
+    "detector_ms": "<= 5 median",
+    "scan_to_cmd_ms": "<= 3 p99",
+    "image_to_cmd_ms": "<= 10 p99",
+    "lockstep_rtf": ">= 10",
+    "lockstep_rtf_composed": ">= 30",
+    "suite_wall_s": "<= 300",
+}
+
+
+def timed(call: Callable[[], object], n: int = CALLS) -> dict[str, float]:
+    """{median, p99} (ms) of ``n`` calls."""
+    call()
+    samples = []
+    for _ in range(n):
+        start = time.perf_counter()
+        call()
+        samples.append((time.perf_counter() - start) * 1e3)
+    return {
+        "median": round(statistics.median(samples), 4),
+        "p99": round(float(np.percentile(samples, 99)), 4),
+    }
+
+
+def bench_detector() -> dict[str, dict[str, float]]:
+    """decode + grey + detect + features on a rendered 640×480 frame of the bench scene: in
+    steady state (searching near the last corners first) and on the whole frame."""
+    robot = load_robot()
+    with Simulation(load_scenario(BENCH_SCENE), robot, load_sim_params()) as sim:
+        payload = sim.render_image().encode()
+    p = params.load(DetectorParams, DETECTOR_FILE)
+    detector = make_detector(p)
+    image = Image.decode(payload)
+    previous = detect_tag(detector, to_gray(image.to_array(), image.encoding), p)
+
+    def once(last: np.ndarray | None) -> None:
+        frame = Image.decode(payload)
+        corners = detect_tag(detector, to_gray(frame.to_array(), frame.encoding), p, last)
+        corners_to_features(corners, robot.camera_f_px, robot.camera_cx_px, robot.camera_cy_px)
+
+    return {
+        "tracking": timed(lambda: once(previous), 300),
+        "full_frame": timed(lambda: once(None), 300),
+    }
+
+
+def bench_laws() -> dict[str, dict[str, float]]:
+    """One step of the spiral (base and head laws), of IBVS and of the mixer."""
+    robot = load_robot()
+    spiral = params.load(SpiralParams, SPIRAL_FILE)
+    law = latch(spiral, 2.0)
+    ibvs = params.load(IbvsParams, IBVS_FILE)
+    s = np.array([-0.2, 0.25, -0.2, -0.15, 0.2, -0.15, 0.2, 0.25])
+    s_star = s * 1.5
+    mixer = params.load(MixerParams, MIXER_FILE)
+    goal = Goal(s_star, robot.camera_f_px, math.pi / 2, 0.5)
+    points = np.column_stack([np.linspace(1, 3, 400), np.linspace(-1, 1, 400)])
+    inputs = MixerInputs(
+        1.0,
+        np.array([0.2, 0.1, 0.0]),
+        np.array([0.2, 0.3, 0.1]),
+        (1.2, 0.3),
+        1,
+        0.1,
+        s,
+        True,
+        Odometry(1.0, 2.0),
+        points,
+    )
+
+    def spiral_step() -> None:
+        omega = spiral_omega(1.2, 0.8, law)
+        head_omega(0.1, 0.2, law.v, omega, spiral.lambda_head, robot.head_delta_m, 2.0)
+
+    return {
+        "spiral_ms": timed(spiral_step),
+        "ibvs_ms": timed(lambda: ibvs_command(s, s_star, 0.1, robot.head_delta_m, ibvs)),
+        "mixer_ms": timed(lambda: step(MixerState(), inputs, mixer, goal, robot)),
+    }
+
+
+def _percentiles(values: list[float]) -> dict[str, float]:
+    return {
+        "p50": round(float(np.percentile(values, 50)), 4),
+        "p99": round(float(np.percentile(values, 99)), 4),
+    }
+
+
+def bench_hops() -> dict[str, Any]:
+    """One hop between two processes (peers introduced by a router, as the pipeline's
+    services are): this process publishes, ``deploy.bench_hop`` receives."""
+    namespace = f"bench_{uuid.uuid4().hex[:8]}"
+    connect = endpoint(free_port())
+    robot = load_robot()
+    with Simulation(load_scenario(BENCH_SCENE), robot, load_sim_params()) as sim:
+        scan, image = sim.cast_scan(), sim.render_image()
+    with (
+        zenoh.open(router_config(connect)) as router,
+        zenoh.open(bench_hop.peer_config(connect)) as session,
+    ):
+        liveliness = Liveliness(router, namespace)
+        far = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "deploy.bench_hop",
+                "--connect",
+                connect,
+                "--namespace",
+                namespace,
+                "--count",
+                str(HOP_COUNT),
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        if liveliness.wait_for(["bench_hop"], START_TIMEOUT_S):
+            far.kill()
+            raise RuntimeError("the bench's subscriber did not start")
+        block = zenoh.CongestionControl.BLOCK
+        pubs = {
+            kind: session.declare_publisher(
+                bench_hop.key(namespace, kind), congestion_control=block, express=True
+            )
+            for kind in (*bench_hop.KINDS, bench_hop.THROUGHPUT)
+        }
+        messages = {
+            "twist": lambda ns: Twist.planar(Header.at(ns), 0.2, 0.1),
+            "scan": lambda ns: _restamped(scan, ns),
+            "image": lambda ns: Image(
+                Header.at(ns), image.height, image.width, image.encoding, 0, image.step, image.data
+            ),
+        }
+        _wait_matched(pubs.values())
+        for _ in range(HOP_COUNT + 20):
+            for kind, make in messages.items():
+                pubs[kind].put(make(time.monotonic_ns()).encode())
+            time.sleep(HOP_PERIOD_S)
+        payload = _restamped(scan, 0).encode()
+        end = time.monotonic() + THROUGHPUT_S
+        while time.monotonic() < end:
+            pubs[bench_hop.THROUGHPUT].put(payload)
+        token = session.liveliness().declare_token(liveliness_key(namespace, "bench_end"))
+        out, _ = far.communicate(timeout=START_TIMEOUT_S)
+        token.undeclare()
+        liveliness.close()
+    result = json.loads(out)
+    return {
+        "hop_ms": {kind: _percentiles(v) for kind, v in result["latency_ms"].items()},
+        "scan_msgs_per_s": round(result["scan_msgs_per_s"] or 0.0, 1),
+    }
+
+
+def _wait_matched(publishers) -> None:
+    """Until every publisher has its subscriber (the peers' link is up), within a bound."""
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not all(p.matching_status.matching for p in publishers):
+        if time.monotonic() > deadline:
+            raise RuntimeError("the bench's subscriber never matched")
+        time.sleep(MATCH_POLL_S)
+
+
+def _restamped(scan: LaserScan, stamp_ns: int) -> LaserScan:
+    return LaserScan(
+        Header.at(stamp_ns),
+        scan.angle_min,
+        scan.angle_max,
+        scan.angle_increment,
+        scan.time_increment,
+        scan.scan_time,
+        scan.range_min,
+        scan.range_max,
+        scan.ranges,
+        scan.intensities,
+    )
+
+
+def bench_pipeline(out: Path) -> dict[str, Any]:
+    """The real processes on the bench scene: realtime latencies, lockstep real-time factors
+    (one process per service, then composed), peak memory."""
+    realtime = run_scenario(
+        RunConfig(
+            BENCH_SCENE,
+            out / "realtime",
+            clock="realtime",
+            namespace=f"bench_rt_{uuid.uuid4().hex[:6]}",
+            progress=False,
+            report=False,
+        )
+    )
+    lockstep = run_scenario(
+        RunConfig(
+            BENCH_SCENE,
+            out / "lockstep",
+            namespace=f"bench_ls_{uuid.uuid4().hex[:6]}",
+            progress=False,
+            report=False,
+        )
+    )
+    composed = run_scenario(
+        RunConfig(
+            BENCH_SCENE,
+            out / "composed",
+            compose=True,
+            namespace=f"bench_cp_{uuid.uuid4().hex[:6]}",
+            progress=False,
+            report=False,
+        )
+    )
+    latency = realtime["latency_ms"]
+    return {
+        "scan_to_cmd_ms": _drop_n(latency["scan_to_cmd"]),
+        "image_to_cmd_ms": _drop_n(latency["image_to_cmd"]),
+        "stage_latency_ms": {k: _drop_n(v) for k, v in latency.items()},
+        "lockstep_rtf": lockstep["real_time_factor"],
+        "lockstep_rtf_composed": composed["real_time_factor"],
+        "same_outcome_composed": (lockstep["outcome"], lockstep["time_to_goal_s"])
+        == (composed["outcome"], composed["time_to_goal_s"]),
+        "rss_mb": lockstep["rss_mb"],
+        "rss_mb_composed": composed["rss_mb"],
+        "outcomes": {
+            name: (r["outcome"], r["time_to_goal_s"])
+            for name, r in (("realtime", realtime), ("lockstep", lockstep), ("composed", composed))
+        },
+    }
+
+
+def _drop_n(figures: dict[str, float] | None) -> dict[str, float] | None:
+    return None if figures is None else {k: v for k, v in figures.items() if k != "n"}
+
+
+def bench_suite(out: Path) -> float:
+    start = time.monotonic()
+    run_suite(catalogue(), ["fixed", "prediction"], ["default"], "lockstep", out)
+    return round(time.monotonic() - start, 1)
+
+
+def table(figures: dict[str, Any]) -> str:
+    lines = [f"{'figure':<28} {'value':<52} target"]
+    for name, value in figures.items():
+        text = json.dumps(value) if not isinstance(value, str) else value
+        lines.append(f"{name:<28} {text:<52} {TARGETS.get(name, '')}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str], command: str = "bench") -> int:
+    parser = argparse.ArgumentParser(prog=f"reactive-nav {command}", description=__doc__)
+    parser.add_argument("--json", type=Path, help="write the figures here too")
+    parser.add_argument("--no-suite", action="store_true", help="skip the suite's wall time")
+    parser.add_argument(
+        "--no-pipeline",
+        action="store_true",
+        help="only the pure stages, the sim tick and the transport",
+    )
+    args = parser.parse_args(list(argv))
+    figures: dict[str, Any] = {}
+    figures.update(bench_laser())
+    detector = bench_detector()
+    figures["detector_ms"] = detector["tracking"]
+    figures["detector_full_frame_ms"] = detector["full_frame"]
+    figures.update(bench_laws())
+    figures["sim_tick_ms"] = {k: round(v, 3) for k, v in bench_tick().items()}
+    figures.update(bench_hops())
+    with tempfile.TemporaryDirectory(prefix="reactive-nav-bench-") as tmp:
+        if not args.no_pipeline:
+            figures.update(bench_pipeline(Path(tmp)))
+        if not args.no_suite and not args.no_pipeline:
+            figures["suite_wall_s"] = bench_suite(Path(tmp) / "suite")
+    print(table(figures))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
+        print(f"written to {args.json}")
+    return 0
