@@ -35,7 +35,9 @@ def assert_same(ours: SpiralCenter, seed: dict) -> None:
 
 
 def compare(ranges: np.ndarray, barycentre: str, split_at_dropouts: bool = True) -> SpiralCenter:
-    params = replace(load_params(), barycentre=barycentre, split_at_dropouts=split_at_dropouts)
+    params = replace(
+        load_params(profile="thesis"), barycentre=barycentre, split_at_dropouts=split_at_dropouts
+    )
     ours = spiral_center(ranges, LASER.angle_min, LASER.angle_increment, params)
     seed = seed_spiral_center(
         ranges,

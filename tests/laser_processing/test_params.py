@@ -7,7 +7,7 @@ import tomllib
 
 import pytest
 
-from common.params import ParamError
+from common.params import ParamError, replace
 from common.robot import load_robot
 from services.laser_processing.processing import PARAMS_FILE, LaserParams, load_params
 
@@ -23,7 +23,7 @@ def test_shipped_file_has_exactly_the_dataclass_fields():
 
 
 def test_defaults_are_the_seeds_values():
-    p = load_params()
+    p = load_params(profile="thesis")
     assert p.range_min_valid_m == seed_port.RANGE_MIN_VALID_M
     assert p.range_max_valid_m == seed_port.RANGE_MAX_VALID_M
     assert p.cluster_jump_m == seed_port.PC_THRESHOLD_M
@@ -36,10 +36,13 @@ def test_defaults_are_the_seeds_values():
 
 def test_thesis_profile_is_spec_3_1_exactly():
     """SPEC §3.1 defines O_b as the local barycentre; the thesis profile is its laws and
-    parameters exactly, so it changes nothing here."""
+    parameters exactly: the default profile differs only by its remedy, a merge distance
+    wide enough to make one obstacle of a table's legs."""
     with PARAMS_FILE.open("rb") as f:
-        assert "profile" not in tomllib.load(f)
-    assert load_params(profile="thesis") == load_params()
+        assert set(tomllib.load(f)["profile"]["thesis"]) == {"merge_distance_m"}
+    thesis, default = load_params(profile="thesis"), load_params()
+    assert replace(default, merge_distance_m=thesis.merge_distance_m) == thesis
+    assert default.merge_distance_m > 1.5  # a 1.6 m table's legs are 1.5 m apart
 
 
 @pytest.mark.parametrize(

@@ -42,8 +42,12 @@ MM = 1e-3
 CLOSE_APART = [Circle((2.0, 0.4), 0.2), Circle((2.5, -0.4), 0.2)]
 
 
+# The thesis' cases with the thesis' parameters (the default profile merges wider).
+THESIS = load_params(profile="thesis")
+
+
 def centre_of(shapes, params: LaserParams | None = None) -> SpiralCenter:
-    return spiral_center(scan(shapes), LASER.angle_min, LASER.angle_increment, params)
+    return spiral_center(scan(shapes), LASER.angle_min, LASER.angle_increment, params or THESIS)
 
 
 def spacing(range_m: float) -> float:
@@ -156,6 +160,18 @@ def test_table_legs_give_os_between_the_two_nearest_legs():
     assert min(leg.center[1] for leg in front) < c.os[1] < max(leg.center[1] for leg in front)
 
 
+def test_default_profile_makes_one_obstacle_of_a_wide_tables_legs():
+    """A 1.6 × 0.6 m table broadside on: its legs are 1.5 m apart across. With the seed's
+    1.0 m they are two obstacles and the spiral would circle one leg under the top; the default
+    profile's merge distance keeps them one, O_s on the segment between the front legs."""
+    legs = table_legs((2.2, 0.0), (0.6, 1.6), 0.018)
+    front = sorted(legs, key=lambda leg: norm(leg.center))[:2]
+    assert centre_of(legs).n_obstacles == 2
+    c = centre_of(legs, load_params())
+    assert c.n_obstacles == 1
+    assert distance_to_segment(c.os, front[0].center, front[1].center) <= 0.018 + 1 * MM
+
+
 def test_lone_obstacle_counts_one():
     """SPEC §3.1 step 7: the count after merging. The seed publishes the number of range
     jumps, 0 here, and its mixer then takes this obstacle for none."""
@@ -251,7 +267,7 @@ def test_markers_hold_the_four_points_and_the_obstacle():
 
 
 def test_kept_beams_window_is_open_and_drops_non_finite():
-    p = load_params()
+    p = THESIS
     r = np.array([0.15, 0.1500001, np.nan, 24.9999, 25.0, np.inf, -1.0, 3.0])
     assert kept_beams(r, p).tolist() == [1, 3, 7]
 
@@ -265,7 +281,7 @@ def test_clusters_split_on_jumps_between_kept_ranges(split_at_dropouts, expected
     """Step 2: a jump between kept ranges splits; so, with ``split_at_dropouts``, does any run
     of dropped beams (inf, NaN, too near) between two kept ones. Without it dropped beams split
     nothing by themselves."""
-    p = load_params()
+    p = THESIS
     r = np.array([2.0, 2.1, np.inf, 2.2, np.nan, 2.3, 2.5, 2.6, 0.0, 2.7])
     beams = kept_beams(r, p)
     labels = cluster_labels(beams, r[beams], p.cluster_jump_m, split_at_dropouts)
