@@ -188,11 +188,22 @@ def _mode(machine_state: int) -> int:
     return MODE_SPIRAL if machine_state in SPIRAL_STATES else MODE_IBVS
 
 
-def obstacle_ahead(inputs: MixerInputs, params: MixerParams, robot: Robot) -> bool:
-    """O_s in the corridor ahead, nearer than ``ibvs_safety_m`` (off when it is 0)."""
+def obstacle_closing(
+    inputs: MixerInputs, ibvs_cmd: tuple[float, float, float], params: MixerParams, robot: Robot
+) -> bool:
+    """O_s nearer than ``ibvs_safety_m`` and either in the corridor ahead or brought nearer by
+    the IBVS command over the prediction horizon (off when ``ibvs_safety_m`` is 0). The laser
+    sees an obstacle at 10 cm above the floor only: a sphere or an overhang is wider than it
+    looks, so an IBVS state must not brush past what it sees."""
     d, theta = inputs.center
+    if params.ibvs_safety_m <= 0 or not d < params.ibvs_safety_m:
+        return False
     half_width = robot.footprint_radius_m + params.corridor_margin_m
-    return params.ibvs_safety_m > 0 and in_corridor(d, theta, half_width, params.ibvs_safety_m)
+    if in_corridor(d, theta, half_width, params.ibvs_safety_m):
+        return True
+    x0, y0 = d * math.cos(theta), d * math.sin(theta)
+    x1, y1 = predicted_center(x0, y0, ibvs_cmd[0], ibvs_cmd[1], params.prediction_horizon_s)
+    return math.hypot(x1, y1) < d
 
 
 def next_state(
@@ -206,11 +217,11 @@ def next_state(
     """One transition of the chosen criterion (App. F ``commandsMixer`` and
     ``commandsMixerComplex2``). Comparisons with a NaN distance are false, so no transition
     fires on a missing centre, as in the seed. With a ``robot``, an IBVS state also goes back
-    to the spiral when an obstacle comes ahead (``ibvs_safety_m``)."""
+    to the spiral when an obstacle comes near and nearer (``ibvs_safety_m``)."""
     d, theta = inputs.center
     if params.criterion == "prediction" and inputs.n_obstacles == 0:
         return 0
-    if state in (0, 3) and robot is not None and obstacle_ahead(inputs, params, robot):
+    if state in (0, 3) and robot is not None and obstacle_closing(inputs, ibvs_cmd, params, robot):
         return 1
     if state == 0:
         if params.criterion == "fixed":
