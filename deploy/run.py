@@ -63,6 +63,7 @@ class RunConfig:
     report: bool = True
     max_sim_s: float | None = None  # end the run (as a timeout) sooner than the scenario's
     compose: bool = False  # every service in one process over one Zenoh session
+    cancel: threading.Event | None = None  # set from another thread to stop the run
 
 
 def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
@@ -164,7 +165,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     processes = Processes(config.out / "logs")
     started = time.monotonic()
     outcome, error = "error", None
-    previous = signal.signal(signal.SIGTERM, _raise_interrupted)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main_thread else None
     with zenoh.open(router_config(connect)) as session:
         recorder = Recorder(session, config.namespace, on_change=wake.set)
         liveliness = Liveliness(session, config.namespace)
@@ -179,7 +181,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             if missing:
                 raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
             timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
-            outcome = watch(recorder, processes, timeout_s, wake, config.progress)
+            outcome = watch(recorder, processes, timeout_s, wake, config.progress, config.cancel)
             dropped = query_dropped(session, config.namespace)
             rss_mb = processes.peak_rss_mb()
         except (KeyboardInterrupt, StopRequested):
@@ -193,7 +195,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             token.undeclare()
             liveliness.close()
             recorder.close()
-            signal.signal(signal.SIGTERM, previous)
+            if in_main_thread:
+                signal.signal(signal.SIGTERM, previous)
     result = metrics(
         recorder.record,
         scenario=scenario.name,
@@ -222,12 +225,16 @@ def watch(
     timeout_s: float,
     wake: threading.Event,
     progress: bool,
+    cancel: threading.Event | None = None,
 ) -> str:
-    """Wait for an outcome, showing progress; RuntimeError when a service dies or stalls."""
+    """Wait for an outcome, showing progress; RuntimeError when a service dies or stalls,
+    StopRequested when ``cancel`` is set."""
     last_t, last_progress_wall, last_print = -1.0, time.monotonic(), 0.0
     while True:
         wake.wait(0.5)
         wake.clear()
+        if cancel is not None and cancel.is_set():
+            raise StopRequested()
         snapshot = recorder.snapshot()
         outcome = outcome_of(snapshot, timeout_s)
         now = time.monotonic()

@@ -6,18 +6,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
+import threading
 import time
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
+from deploy.record import OUTCOMES
 from deploy.run import RunConfig, run_scenario
 from services.mixer.criteria import CRITERIA
 from sim_bridge.scenario import ScenarioError, catalogue
 
+ROOMS_INDEX = "rooms.json"
 COLUMNS = (
     ("scene", 16),
     ("criterion", 10),
@@ -76,6 +81,56 @@ def scenarios_of(rooms: Path | None) -> list[str]:
     return files
 
 
+def shortest_paths(rooms: Path | None) -> dict[str, float]:
+    """The grid's shortest collision-free path (m) of each room, by file name, from the
+    ``rooms.json`` that ``reactive-nav rooms`` writes beside its files."""
+    index = rooms / ROOMS_INDEX if rooms is not None else None
+    if index is None or not index.exists():
+        return {}
+    entries = json.loads(index.read_text())["rooms"]
+    return {name: entry["shortest_path_m"] for name, entry in entries.items()}
+
+
+def with_efficiency(
+    result: dict[str, Any], scenario: str, shortest: dict[str, float]
+) -> dict[str, Any]:
+    """``path_efficiency``: path length over the shortest collision-free path (arrived runs)."""
+    best = shortest.get(Path(scenario).name)
+    arrived = result["outcome"] == "arrived"
+    efficiency = round(result["path_length_m"] / best, 3) if arrived and best else None
+    return {**result, "shortest_path_m": best, "path_efficiency": efficiency}
+
+
+def summary(runs: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per profile and criterion: outcome rates, mean time to goal and path efficiency."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for run in runs:
+        groups.setdefault(f"{run['profile']}/{run['criterion']}", []).append(run)
+    table = {}
+    for name, group in groups.items():
+        arrived = [r for r in group if r["outcome"] == "arrived"]
+        efficiencies = [r["path_efficiency"] for r in arrived if r.get("path_efficiency")]
+        table[name] = {
+            "runs": len(group),
+            **{
+                f"{o}_rate": round(sum(r["outcome"] == o for r in group) / len(group), 3)
+                for o in OUTCOMES
+            },
+            "collisions": sum(r["collisions"] for r in group),
+            "mean_time_to_goal_s": round(statistics.mean(r["time_to_goal_s"] for r in arrived), 1)
+            if arrived
+            else None,
+            "mean_path_efficiency": round(statistics.mean(efficiencies), 3)
+            if efficiencies
+            else None,
+            "min_clearance_m": min(
+                (r["min_clearance_m"] for r in group if r["min_clearance_m"] is not None),
+                default=None,
+            ),
+        }
+    return table
+
+
 def run_suite(
     scenarios: Iterable[str],
     criteria: Sequence[str],
@@ -84,29 +139,52 @@ def run_suite(
     out: Path,
     overrides: Sequence[str] = (),
     max_sim_s: float | None = None,
+    jobs: int = 1,
+    rooms: Path | None = None,
 ) -> list[dict[str, Any]]:
+    """Every (scenario, profile, criterion), ``jobs`` at a time, each with its own router,
+    port and namespace; ``suite.json`` is rewritten after each run."""
     out.mkdir(parents=True, exist_ok=True)
+    shortest = shortest_paths(rooms)
+    configs = [
+        (
+            scenario,
+            RunConfig(
+                scenario,
+                out / f"{Path(scenario).stem}_{criterion}_{profile}",
+                criterion,
+                clock,
+                profile,
+                namespace=f"suite_{Path(scenario).stem}_{criterion}_{profile}",
+                overrides=list(overrides),
+                progress=False,
+                max_sim_s=max_sim_s,
+            ),
+        )
+        for scenario in scenarios
+        for profile in profiles
+        for criterion in criteria
+    ]
+    cancel = threading.Event()
+    for _, config in configs:
+        config.cancel = cancel
     runs: list[dict[str, Any]] = []
     print(header(), flush=True)
-    for scenario in scenarios:
-        for profile in profiles:
-            for criterion in criteria:
-                name = f"{Path(scenario).stem}_{criterion}_{profile}"
-                config = RunConfig(
-                    scenario,
-                    out / name,
-                    criterion,
-                    clock,
-                    profile,
-                    namespace=f"suite_{name}",
-                    overrides=list(overrides),
-                    progress=False,
-                    max_sim_s=max_sim_s,
-                )
-                result = run_scenario(config)
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(run_scenario, config): scenario for scenario, config in configs}
+        try:
+            for future in as_completed(futures):
+                result = with_efficiency(future.result(), futures[future], shortest)
                 runs.append(result)
                 print(row(result), flush=True)
-                (out / "suite.json").write_text(json.dumps({"runs": runs}, indent=2) + "\n")
+                (out / "suite.json").write_text(
+                    json.dumps({"runs": runs, "summary": summary(runs)}, indent=2) + "\n"
+                )
+        except KeyboardInterrupt:
+            cancel.set()  # every run in flight stops its services and writes what it has
+            for future in futures:
+                future.cancel()
+            raise
     return runs
 
 
@@ -128,6 +206,9 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
         metavar="S",
         help="end each run after S sim seconds (a quick check)",
     )
+    parser.add_argument(
+        "--jobs", type=int, default=1, help="runs at a time (each its own router and processes)"
+    )
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(list(argv))
     configure_logging(args.log_level, "suite")
@@ -141,13 +222,36 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
             args.out,
             args.overrides,
             args.max_sim_s,
+            args.jobs,
+            args.rooms,
         )
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
+    print()
+    print(summary_table(summary(runs)))
     arrived = sum(r["outcome"] == "arrived" for r in runs)
     print(
         f"{arrived}/{len(runs)} arrived in {time.monotonic() - started:.0f} s; "
         f"{args.out / 'suite.json'}"
     )
     return 0
+
+
+def summary_table(table: dict[str, dict[str, Any]]) -> str:
+    keys = (
+        "runs",
+        "arrived_rate",
+        "collision_rate",
+        "timeout_rate",
+        "target_lost_rate",
+        "error_rate",
+        "collisions",
+        "mean_time_to_goal_s",
+        "mean_path_efficiency",
+        "min_clearance_m",
+    )
+    lines = ["  ".join(["profile/criterion".ljust(20), *(k[:14].ljust(14) for k in keys)])]
+    for name, row_ in table.items():
+        lines.append("  ".join([name.ljust(20), *(str(row_[k]).ljust(14) for k in keys)]))
+    return "\n".join(lines)

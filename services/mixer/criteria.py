@@ -263,26 +263,26 @@ def _search(
     machine: int,
     params: MixerParams,
     robot: Robot,
-) -> tuple[float | None, float | None]:
+) -> tuple[float, float | None]:
     """The lost tag's search: (head target, base ω or None to leave the base alone).
 
-    First the head turns to where the tag should be; after ``search_after_s`` it sweeps the
-    pan range; once a sweep found nothing, in an IBVS state the base turns in place (towards
-    the estimate's side), the head straight. In a spiral state the spiral keeps the base."""
+    The head turns to where the tag should be. In a spiral state it stays on that estimate
+    (clamped to the pan range): the spiral keeps the base, and the tag comes back into reach as
+    the robot goes round. In an IBVS state, after ``search_after_s`` the head sweeps its range
+    (starting on the estimate's side), and once a sweep found nothing the base turns in place
+    towards that side, the head straight."""
     limit = robot.head_pan_limit_rad
-    side = 1.0
-    predicted = None
+    predicted, side = inputs.head_pan, 1.0
     if tag.point is not None:
         predicted = pan_towards(tag.point, robot.head_delta_m, limit)
         side = 1.0 if tag.point[1] >= 0 else -1.0
-    if lost_for_s < params.search_after_s:
-        return (predicted if predicted is not None else inputs.head_pan), None
+    if machine in SPIRAL_STATES or lost_for_s < params.search_after_s:
+        return predicted, None
     sweeping_s = lost_for_s - params.search_after_s
     sweep_s = 4 * limit / params.search_pan_speed_radps  # out to one limit, across, back
-    if sweeping_s < sweep_s or machine in SPIRAL_STATES:
-        phase = (sweeping_s * params.search_pan_speed_radps / limit) % 4  # triangle wave
-        pan = side * limit * (phase if phase < 1 else 2 - phase if phase < 3 else phase - 4)
-        return pan, None
+    if sweeping_s < sweep_s:
+        phase = (sweeping_s * params.search_pan_speed_radps / limit) % 4  # a triangle wave
+        return side * limit * (phase if phase < 1 else 2 - phase if phase < 3 else phase - 4), None
     return 0.0, side * params.search_turn_radps
 
 
@@ -380,8 +380,7 @@ def step(
     head_target = inputs.head_pan + omega_p * params.period_s  # App. F: θ_p += ω_p/hz
     in_search = searching and features is None
     if in_search:
-        pan, turn = _search(inputs, tag, lost_for, machine, params, robot)
-        head_target = pan if pan is not None else head_target
+        head_target, turn = _search(inputs, tag, lost_for, machine, params, robot)
         if turn is not None:
             v, omega = 0.0, turn
     guarded = False
