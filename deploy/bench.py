@@ -31,6 +31,7 @@ from common import params
 from common.camera import corners_to_features
 from common.liveliness import Liveliness
 from common.messages import Header, Image, LaserScan, Twist
+from common.odometry import Odometry
 from common.robot import load_robot
 from common.topics import liveliness_key
 from deploy import bench_hop
@@ -51,7 +52,6 @@ from services.ibvs.law import IbvsParams, ibvs_command
 from services.laser_processing.bench import bench as bench_laser
 from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
 from services.mixer.criteria import Goal, MixerInputs, MixerParams, MixerState, step
-from services.mixer.tracking import Odometry
 from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
 from services.spiral.law import SpiralParams, head_omega, latch, spiral_omega
 from sim_bridge.bench import bench_tick

@@ -1,6 +1,7 @@
 """laser_processing: NS/scan_raw → NS/spiral/center ([d, θ] of O_s, NaN when no obstacle),
 NS/spiral/nbObst (obstacles after merging) and the markers NS/viz/{obstacle, oc, ob, op, os}
-(SPEC §3.1, App. B), each stamped with the scan's stamp."""
+(SPEC §3.1, App. B), each stamped with the scan's stamp. NS/joint_states' wheels carry O_s while
+it is behind the laser's field of view (memory.py)."""
 
 from __future__ import annotations
 
@@ -15,13 +16,16 @@ from common.messages import (
     Float32MultiArray,
     Header,
     Int32,
+    JointState,
     LaserScan,
     Marker,
     PointCloud,
     Vector3,
 )
 from common.node import Node, Service, run_service
+from common.odometry import Odometry
 from common.robot import load_robot
+from services.laser_processing.memory import ObstacleMemory, recall
 from services.laser_processing.processing import PARAMS_FILE, LaserParams, spiral_center
 
 # App. B pubMarker's colours (r, g, b, a).
@@ -44,28 +48,59 @@ def marker(header: Header, name: str, point: tuple[float, float] | None) -> Mark
 
 
 def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
-    laser_x_m = load_robot().laser_x_m
+    robot = load_robot()
+    margin_rad = math.radians(params.memory_fov_margin_deg)
     center_out = node.publisher("spiral_center")
     count_out = node.publisher("nb_obst")
     viz = {name: node.publisher(f"viz_{name}") for name in ("obstacle", *MARKER_COLOURS)}
     latest: list[LaserScan] = []
+    wheels: list[Odometry] = []
+    memory = [ObstacleMemory()]
 
     def store(scan: LaserScan) -> None:
         latest[:] = [scan]
 
+    def on_joints(msg: JointState) -> None:
+        wheels[:] = [
+            Odometry(
+                msg.position_of(robot.wheel_left_joint), msg.position_of(robot.wheel_right_joint)
+            )
+        ]
+
     def process() -> None:
         scan = latest[0]
-        found = spiral_center(scan.ranges, scan.angle_min, scan.angle_increment, params, laser_x_m)
-        center_out.put(Float32MultiArray(scan.header, [found.distance, found.angle]))
-        count_out.put(Int32(scan.header, found.n_obstacles))
+        found = spiral_center(
+            scan.ranges, scan.angle_min, scan.angle_increment, params, robot.laser_x_m
+        )
+        memory[0], os_point, count = recall(
+            memory[0],
+            found.os,
+            found.n_obstacles,
+            scan.header.stamp.s,
+            wheels[0] if wheels else None,
+            params.memory_s,
+            margin_rad,
+            robot,
+        )
+        d, theta = (
+            (math.hypot(*os_point), math.atan2(os_point[1], os_point[0]))
+            if (os_point is not None)
+            else (math.nan, math.nan)
+        )
+        center_out.put(Float32MultiArray(scan.header, [d, theta]))
+        count_out.put(Int32(scan.header, count))
         header = Header(scan.header.stamp, FRAME)
         points = np.column_stack([found.obstacle_points, np.zeros(len(found.obstacle_points))])
         viz["obstacle"].put(PointCloud(header, points))
-        for name, point in zip(MARKER_COLOURS, found.points, strict=True):
+        shown = (*found.points[:3], os_point)
+        for name, point in zip(MARKER_COLOURS, shown, strict=True):
             viz[name].put(marker(header, name, point))
 
     node.on("scan", store)
-    node.trigger(process, topics=["scan"], when=on_scan, needs={"scan": on_scan})
+    node.on("joint_states", on_joints)
+    node.trigger(
+        process, topics=["scan"], when=on_scan, needs={"scan": on_scan, "joint_states": on_scan}
+    )
 
 
 SERVICE = Service("laser_processing", __doc__.split("\n")[0], LaserParams, PARAMS_FILE, build)

@@ -70,6 +70,8 @@ class LaserParams:
     merge_distance_m: float
     barycentre_radius_m: float
     barycentre: str
+    memory_s: float
+    memory_fov_margin_deg: float
 
     def check(self) -> None:
         params.positive(self, "cluster_jump_m", "barycentre_radius_m")

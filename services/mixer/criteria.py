@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from common.odometry import Odometry
 from common.params import ParamError, positive
 from common.robot import Robot
 from services.mixer.guard import forward_blocked, in_corridor
-from services.mixer.tracking import Odometry, TagEstimate, pan_towards, update_estimate
+from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
 CRITERIA = ("fixed", "prediction")

@@ -29,6 +29,7 @@ from common.messages import (
     Twist,
 )
 from common.node import Node, Service, run_service
+from common.odometry import Odometry
 from common.robot import load_robot
 from services.mixer.criteria import (
     PARAMS_FILE,
@@ -39,7 +40,6 @@ from services.mixer.criteria import (
     step,
 )
 from services.mixer.guard import scan_points
-from services.mixer.tracking import Odometry
 from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
 from services.spiral.law import SpiralParams
 

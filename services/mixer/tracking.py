@@ -17,22 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.camera import depth_from_tag
+from common.odometry import Odometry, base_motion, move_point
 from common.robot import Robot
-
-
-@dataclass(frozen=True)
-class Odometry:
-    """Wheel angles (rad) at one instant, to difference with the next."""
-
-    left_rad: float
-    right_rad: float
-
-
-def base_motion(before: Odometry, after: Odometry, robot: Robot) -> tuple[float, float]:
-    """The base's (distance forward (m), turn (rad)) between two wheel readings."""
-    left = (after.left_rad - before.left_rad) * robot.wheel_radius_m
-    right = (after.right_rad - before.right_rad) * robot.wheel_radius_m
-    return (left + right) / 2, (right - left) / robot.wheel_separation_m
 
 
 def tag_in_robot_frame(
@@ -43,18 +29,6 @@ def tag_in_robot_frame(
     left = float(np.mean(np.asarray(features, float)[1::2])) * depth  # col = -x/z: + is left
     c, sn = math.cos(head_pan), math.sin(head_pan)
     return delta_m + depth * c - left * sn, depth * sn + left * c
-
-
-def move_point(
-    point: tuple[float, float], forward_m: float, turn_rad: float
-) -> tuple[float, float]:
-    """A fixed point's coordinates in the robot frame after the base moved ``forward_m`` along
-    an arc turning by ``turn_rad``."""
-    half = turn_rad / 2
-    dx, dy = forward_m * math.cos(half), forward_m * math.sin(half)
-    x, y = point[0] - dx, point[1] - dy
-    c, s = math.cos(turn_rad), math.sin(turn_rad)
-    return c * x + s * y, -s * x + c * y
 
 
 def pan_towards(point: tuple[float, float], delta_m: float, limit_rad: float) -> float:

@@ -7,6 +7,7 @@ import pytest
 
 from common import params
 from common.camera import corners_to_features, project, tag_corners_world, world_to_camera
+from common.odometry import Odometry, base_motion, move_point
 from common.robot import load_robot
 from services.mixer.criteria import (
     PARAMS_FILE,
@@ -19,10 +20,7 @@ from services.mixer.criteria import (
 )
 from services.mixer.guard import forward_blocked, scan_points
 from services.mixer.tracking import (
-    Odometry,
     TagEstimate,
-    base_motion,
-    move_point,
     pan_towards,
     tag_in_robot_frame,
     update_estimate,

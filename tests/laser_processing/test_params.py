@@ -36,12 +36,14 @@ def test_defaults_are_the_seeds_values():
 
 def test_thesis_profile_is_spec_3_1_exactly():
     """SPEC §3.1 defines O_b as the local barycentre; the thesis profile is its laws and
-    parameters exactly: the default profile differs only by its remedy, a merge distance
-    wide enough to make one obstacle of a table's legs."""
+    parameters exactly: the default profile differs only by its remedies, a merge distance
+    wide enough to make one obstacle of a table's legs and a memory of O_s out of view."""
+    remedies = {"merge_distance_m", "memory_s"}
     with PARAMS_FILE.open("rb") as f:
-        assert set(tomllib.load(f)["profile"]["thesis"]) == {"merge_distance_m"}
+        assert set(tomllib.load(f)["profile"]["thesis"]) == remedies
     thesis, default = load_params(profile="thesis"), load_params()
-    assert replace(default, merge_distance_m=thesis.merge_distance_m) == thesis
+    assert replace(default, **{k: getattr(thesis, k) for k in remedies}) == thesis
+    assert thesis.memory_s == 0
     assert default.merge_distance_m > 1.5  # a 1.6 m table's legs are 1.5 m apart
 
 

@@ -1,0 +1,64 @@
+"""O_s remembered behind the laser's field of view (a remedy of the default profile, SPEC §3.5).
+
+The laser sees ±110° around the robot's heading. Entering the spiral, the base turns until the
+obstacle is at its side, and can overshoot so that the obstacle passes behind that field: the
+scan then holds nothing, the spiral's command is zero and the robot stands, or worse, believes
+the way clear. Obstacles are static: one seen a moment ago, now where the laser cannot look, is
+still there. So for ``memory_s`` the last O_s is carried along the base's own motion (the
+wheels' odometry) and published as long as it lies outside the laser's field of view; inside
+the field, what the laser does not see is not there. Pure, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from common.odometry import Odometry, base_motion, move_point
+from common.robot import Robot
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ObstacleMemory:
+    """The last O_s (robot frame, m) as it moves with the base, the obstacle count then, when
+    it was last seen (s) and the wheel angles it was last moved to."""
+
+    point: Point | None = None
+    count: int = 0
+    seen_s: float = -math.inf
+    odometry: Odometry | None = None
+
+
+def in_laser_view(point: Point, robot: Robot, margin_rad: float) -> bool:
+    """Whether the laser would see ``point``: within its angles (less ``margin_rad``) and
+    range."""
+    dx, dy = point[0] - robot.laser_x_m, point[1]
+    bearing = math.atan2(dy, dx)
+    low, high = robot.laser_angle_min_rad + margin_rad, robot.laser_angle_max_rad - margin_rad
+    return low <= bearing <= high and math.hypot(dx, dy) < robot.laser_range_max_m
+
+
+def recall(
+    memory: ObstacleMemory,
+    seen: Point | None,
+    count: int,
+    t_s: float,
+    odometry: Odometry | None,
+    memory_s: float,
+    margin_rad: float,
+    robot: Robot,
+) -> tuple[ObstacleMemory, Point | None, int]:
+    """(memory, O_s to publish, count): what the scan found, else the remembered O_s while
+    it is out of the laser's view and younger than ``memory_s`` (0: no memory)."""
+    if seen is not None:
+        return ObstacleMemory(seen, count, t_s, odometry), seen, count
+    if memory.point is None or memory_s <= 0 or t_s - memory.seen_s > memory_s:
+        return ObstacleMemory(), None, 0
+    point = memory.point
+    if odometry is not None and memory.odometry is not None:
+        point = move_point(point, *base_motion(memory.odometry, odometry, robot))
+    if in_laser_view(point, robot, margin_rad):
+        return ObstacleMemory(), None, 0
+    return ObstacleMemory(point, memory.count, memory.seen_s, odometry), point, memory.count

@@ -1,0 +1,47 @@
+"""O_s remembered behind the laser's field of view (the default profile's memory)."""
+
+import math
+
+import pytest
+
+from common.odometry import Odometry
+from common.robot import load_robot
+from services.laser_processing.memory import ObstacleMemory, in_laser_view, recall
+
+ROBOT = load_robot()
+MARGIN = math.radians(5.0)
+
+
+def turned(start: Odometry, turn_rad: float) -> Odometry:
+    """Wheel angles after the base turned in place by ``turn_rad`` (left positive)."""
+    arc = turn_rad * ROBOT.wheel_separation_m / 2 / ROBOT.wheel_radius_m
+    return Odometry(start.left_rad - arc, start.right_rad + arc)
+
+
+def test_an_obstacle_gone_behind_the_field_of_view_is_remembered_where_it_went() -> None:
+    start = Odometry(0.0, 0.0)
+    memory, point, count = recall(ObstacleMemory(), (0.0, 0.75), 1, 0.0, start, 3.0, MARGIN,
+                                  ROBOT)
+    assert point == (0.0, 0.75) and count == 1
+    # the base turns right by 40°: the obstacle, at the robot's left, falls behind the laser
+    memory, point, count = recall(memory, None, 0, 0.5, turned(start, -math.radians(40)), 3.0,
+                                  MARGIN, ROBOT)
+    assert count == 1
+    assert math.degrees(math.atan2(point[1], point[0])) == pytest.approx(130.0, abs=0.5)
+    assert math.hypot(*point) == pytest.approx(0.75, abs=1e-6)
+    assert not in_laser_view(point, ROBOT, MARGIN)
+
+
+def test_what_the_laser_should_see_and_does_not_is_gone() -> None:
+    memory, _, _ = recall(ObstacleMemory(), (1.5, 0.0), 1, 0.0, Odometry(0, 0), 3.0, MARGIN,
+                          ROBOT)
+    _, point, count = recall(memory, None, 0, 0.1, Odometry(0, 0), 3.0, MARGIN, ROBOT)
+    assert point is None and count == 0
+
+
+def test_memory_fades_and_the_thesis_has_none() -> None:
+    start = Odometry(0.0, 0.0)
+    behind = turned(start, -math.radians(40))
+    memory, _, _ = recall(ObstacleMemory(), (0.0, 0.75), 1, 0.0, start, 3.0, MARGIN, ROBOT)
+    assert recall(memory, None, 0, 3.5, behind, 3.0, MARGIN, ROBOT)[1] is None
+    assert recall(memory, None, 0, 0.5, behind, 0.0, MARGIN, ROBOT)[1] is None
