@@ -101,11 +101,11 @@ def bench_detector() -> dict[str, dict[str, float]]:
     p = params.load(DetectorParams, DETECTOR_FILE)
     detector = make_detector(p)
     image = Image.decode(payload)
-    previous = detect_tag(detector, to_gray(image.to_array(), image.encoding), p)
+    previous = detect_tag(detector, to_gray(image.to_array(), image.encoding), p, 0)
 
     def once(last: np.ndarray | None) -> None:
         frame = Image.decode(payload)
-        corners = detect_tag(detector, to_gray(frame.to_array(), frame.encoding), p, last)
+        corners = detect_tag(detector, to_gray(frame.to_array(), frame.encoding), p, 0, last)
         corners_to_features(corners, robot.camera_f_px, robot.camera_cx_px, robot.camera_cy_px)
 
     return {

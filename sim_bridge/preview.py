@@ -9,7 +9,6 @@ from the start pose with the detected tag corners drawn and numbered in the dete
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import math
 from collections.abc import Sequence
@@ -186,11 +185,11 @@ def top_view(sim: Simulation, path: Path) -> None:
 def camera_view(sim: Simulation) -> tuple[np.ndarray, np.ndarray | None]:
     """The head camera's RGB frame with the detected corners drawn, and the corners (4, 2)
     in pixels (None when the tag is not found), detected as services/detector does."""
-    detector_params = dataclasses.replace(
-        params.load(DetectorParams, PARAMS_FILE), tag_id=sim.scenario.target.id
-    )
+    detector_params = params.load(DetectorParams, PARAMS_FILE)
     pixels = sim.render_image().to_array()
-    corners = detect_tag(make_detector(detector_params), to_gray(pixels), detector_params)
+    corners = detect_tag(
+        make_detector(detector_params), to_gray(pixels), detector_params, sim.scenario.target.id
+    )
     if corners is None:
         return pixels.copy(), None
     return draw_corners(pixels, corners), corners

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -33,3 +34,24 @@ def namespace() -> str:
 def client(router: str) -> Iterator[zenoh.Session]:
     with zenoh.open(client_config(router)) as session:
         yield session
+
+
+def live_processes(namespace: str) -> list[str]:
+    """Command lines of live processes started for ``namespace`` (a prefix): none may be left
+    behind by a run."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or entry.name == str(os.getpid()):
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if f"--namespace {namespace}" in cmdline:
+            found.append(cmdline)
+    return found
+
+
+@pytest.fixture
+def processes_of():
+    return live_processes

@@ -26,7 +26,6 @@ PARAMS_FILE = Path(__file__).with_name("params.toml")
 class DetectorParams:
     """See ``params.toml``."""
 
-    tag_id: int
     corner_refinement: str
     subpix_window_px: int
     subpix_max_iterations: int
@@ -98,9 +97,11 @@ def detect_tag(
     detector: cv2.aruco.ArucoDetector,
     gray: np.ndarray,
     params: DetectorParams,
+    tag_id: int,
     previous: np.ndarray | None = None,
 ) -> np.ndarray | None:
-    """:func:`find_tag`, then the edge refinement if ``params.edge_refinement``.
+    """:func:`find_tag` for tag ``tag_id`` (any if -1), then the edge refinement if
+    ``params.edge_refinement``.
 
     Given the ``previous`` frame's corners it first searches a window around them (the tag
     moves little between frames at 30 Hz), then the whole image if the tag is not there."""
@@ -109,11 +110,11 @@ def detect_tag(
         x0, y0, x1, y1 = search_window(
             previous, gray.shape, params.window_margin, params.window_min_margin_px
         )
-        found = find_tag(detector, gray[y0:y1, x0:x1], params.tag_id)
+        found = find_tag(detector, gray[y0:y1, x0:x1], tag_id)
         if found is not None:
             corners = found + np.array([x0, y0], float)
     if corners is None:
-        corners = find_tag(detector, gray, params.tag_id)
+        corners = find_tag(detector, gray, tag_id)
     if corners is None or not params.edge_refinement:
         return corners
     return refine_corners(

@@ -14,7 +14,6 @@ from common.goal import load_target
 from common.lockstep import on_image
 from common.messages import Float32MultiArray, Image, TagDetection
 from common.node import Node, Service, run_service
-from common.params import replace
 from common.robot import load_robot
 from services.detector.detection import (
     PARAMS_FILE,
@@ -38,7 +37,6 @@ def add_args(parser: argparse.ArgumentParser) -> None:
 
 def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
     target = load_target(args.target)
-    params = replace(params, tag_id=target.id) if params.tag_id != target.id else params
     robot = load_robot()
     detector = make_detector(params)
     tag_out = node.publisher("tag")
@@ -62,7 +60,7 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
             tag_out.put(TagDetection(image.header, False, -1, []))
             vf_out.put(Float32MultiArray(image.header, LOST_FEATURES))
             return
-        tag_out.put(TagDetection(image.header, True, params.tag_id, corners.ravel().tolist()))
+        tag_out.put(TagDetection(image.header, True, target.id, corners.ravel().tolist()))
         features = corners_to_features(
             corners, robot.camera_f_px, robot.camera_cx_px, robot.camera_cy_px
         )

@@ -72,7 +72,7 @@ def random_quad(rng: np.random.Generator) -> np.ndarray:
 def test_corners_within_half_a_pixel_under_noise_and_blur(seed: int) -> None:
     rng = np.random.default_rng(seed)
     truth = random_quad(rng)
-    corners = detect_tag(make_detector(PARAMS), camera_image(truth, rng), PARAMS)
+    corners = detect_tag(make_detector(PARAMS), camera_image(truth, rng), PARAMS, 0)
     assert corners is not None
     assert np.max(np.abs(corners - truth)) < 0.5
 
@@ -85,7 +85,7 @@ def test_corner_order_is_stable_under_image_rotation(angle_deg: float) -> None:
     rotation = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
     centre = upright.mean(axis=0)
     rotated = (upright - centre) @ rotation.T + centre
-    corners = detect_tag(make_detector(PARAMS), camera_image(rotated, rng), PARAMS)
+    corners = detect_tag(make_detector(PARAMS), camera_image(rotated, rng), PARAMS, 0)
     assert corners is not None
     assert np.max(np.abs(corners - rotated)) < 0.5  # corner i is still the printed corner i
 
@@ -98,18 +98,19 @@ def test_refinement_beats_the_bare_detector() -> None:
         truth = random_quad(rng)
         image = camera_image(truth, rng)
         for refined, p in ((True, PARAMS), (False, bare)):
-            errors[refined].append(np.max(np.abs(detect_tag(make_detector(p), image, p) - truth)))
+            errors[refined].append(
+                np.max(np.abs(detect_tag(make_detector(p), image, p, 0) - truth))
+            )
     assert np.median(errors[True]) < 0.5 * np.median(errors[False])
 
 
 def test_other_ids_and_empty_images_are_not_the_target() -> None:
     rng = np.random.default_rng(2)
     other = camera_image(random_quad(rng), rng, tag_id=7)
-    assert detect_tag(make_detector(PARAMS), other, PARAMS) is None
-    any_id = params.replace(PARAMS, tag_id=-1)
-    assert detect_tag(make_detector(any_id), other, any_id) is not None
+    assert detect_tag(make_detector(PARAMS), other, PARAMS, 0) is None
+    assert detect_tag(make_detector(PARAMS), other, PARAMS, -1) is not None
     blank = np.full((480, 640), 200, np.uint8)
-    assert detect_tag(make_detector(PARAMS), blank, PARAMS) is None
+    assert detect_tag(make_detector(PARAMS), blank, PARAMS, 0) is None
 
 
 def test_search_around_the_previous_corners_then_everywhere() -> None:
@@ -117,9 +118,9 @@ def test_search_around_the_previous_corners_then_everywhere() -> None:
     truth = random_quad(rng)
     image = camera_image(truth, rng)
     detector = make_detector(PARAMS)
-    full = detect_tag(detector, image, PARAMS)
-    near = detect_tag(detector, image, PARAMS, previous=truth + 5.0)
+    full = detect_tag(detector, image, PARAMS, 0)
+    near = detect_tag(detector, image, PARAMS, 0, previous=truth + 5.0)
     assert np.max(np.abs(near - full)) < 0.01
     elsewhere = np.array([[10, 10], [40, 10], [40, 40], [10, 40]], float)  # tag not there
-    fallback = detect_tag(detector, image, PARAMS, previous=elsewhere)
+    fallback = detect_tag(detector, image, PARAMS, 0, previous=elsewhere)
     assert np.max(np.abs(fallback - full)) < 0.01

@@ -7,8 +7,6 @@ renderer and the controllers share one camera model (intrinsics, pose, pixel con
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -37,8 +35,8 @@ VIEWS = [
 ]
 
 
-def detector_for(tag_id: int) -> tuple:
-    p = dataclasses.replace(params.load(DetectorParams, PARAMS_FILE), tag_id=tag_id)
+def detector_for() -> tuple:
+    p = params.load(DetectorParams, PARAMS_FILE)
     return make_detector(p), p
 
 
@@ -67,8 +65,8 @@ def test_start_pose_of_empty_sees_the_tag(make_sim) -> None:
     sim = make_sim(load_scenario("empty"), camera=True)
     image = sim.render_image()
     assert (image.height, image.width, image.encoding) == (480, 640, "rgb8")
-    detector, p = detector_for(sim.scenario.target.id)
-    found = detect_tag(detector, to_gray(image.to_array()), p)
+    detector, p = detector_for()
+    found = detect_tag(detector, to_gray(image.to_array()), p, sim.scenario.target.id)
     assert found is not None
     assert np.abs(found - expected_corners(sim)).max() < TOLERANCE_PX
 
@@ -78,8 +76,8 @@ def test_rendered_tag_corners_match_the_pinhole_model(
     make_sim, scenario_of, pose, head_deg, target
 ) -> None:
     sim = make_sim(scenario_of(pose=pose, head_deg=head_deg, target=target), camera=True)
-    detector, p = detector_for(sim.scenario.target.id)
-    found = detect_tag(detector, to_gray(sim.render_image().to_array()), p)
+    detector, p = detector_for()
+    found = detect_tag(detector, to_gray(sim.render_image().to_array()), p, sim.scenario.target.id)
     assert found is not None
     error = np.abs(found - expected_corners(sim)).max()
     assert error < TOLERANCE_PX, f"corner error {error:.3f} px"
