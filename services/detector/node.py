@@ -53,6 +53,7 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
             detector,
             to_gray(image.to_array(), image.encoding),
             params,
+            target.id,
             previous[0] if previous else None,
         )
         previous[:] = [] if corners is None else [corners]

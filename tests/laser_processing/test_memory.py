@@ -20,12 +20,12 @@ def turned(start: Odometry, turn_rad: float) -> Odometry:
 
 def test_an_obstacle_gone_behind_the_field_of_view_is_remembered_where_it_went() -> None:
     start = Odometry(0.0, 0.0)
-    memory, point, count = recall(ObstacleMemory(), (0.0, 0.75), 1, 0.0, start, 3.0, MARGIN,
-                                  ROBOT)
+    memory, point, count = recall(ObstacleMemory(), (0.0, 0.75), 1, 0.0, start, 3.0, MARGIN, ROBOT)
     assert point == (0.0, 0.75) and count == 1
     # the base turns right by 40°: the obstacle, at the robot's left, falls behind the laser
-    memory, point, count = recall(memory, None, 0, 0.5, turned(start, -math.radians(40)), 3.0,
-                                  MARGIN, ROBOT)
+    memory, point, count = recall(
+        memory, None, 0, 0.5, turned(start, -math.radians(40)), 3.0, MARGIN, ROBOT
+    )
     assert count == 1
     assert math.degrees(math.atan2(point[1], point[0])) == pytest.approx(130.0, abs=0.5)
     assert math.hypot(*point) == pytest.approx(0.75, abs=1e-6)
@@ -33,8 +33,7 @@ def test_an_obstacle_gone_behind_the_field_of_view_is_remembered_where_it_went()
 
 
 def test_what_the_laser_should_see_and_does_not_is_gone() -> None:
-    memory, _, _ = recall(ObstacleMemory(), (1.5, 0.0), 1, 0.0, Odometry(0, 0), 3.0, MARGIN,
-                          ROBOT)
+    memory, _, _ = recall(ObstacleMemory(), (1.5, 0.0), 1, 0.0, Odometry(0, 0), 3.0, MARGIN, ROBOT)
     _, point, count = recall(memory, None, 0, 0.1, Odometry(0, 0), 3.0, MARGIN, ROBOT)
     assert point is None and count == 0
 
