@@ -47,6 +47,7 @@ log = logging.getLogger(__name__)
 
 CLOCK_MODES = ("realtime", "lockstep")
 DROP_BURST_GAP_S = 1.0  # drops closer together than this are one burst, logged once
+PARENT_POLL_S = 0.5  # how often --exit-with-parent looks for its parent
 
 
 # --- connection flags, in the manner of zenoh-python's examples/common ------------------------
@@ -123,11 +124,13 @@ class DropCounter:
 
     def __init__(self, node_name: str) -> None:
         self._node = node_name
+        self._lock = threading.Lock()
         self.counts: dict[str, int] = {}
         self._burst: dict[str, tuple[float, int]] = {}  # key -> (last drop time, drops in burst)
 
     def drop(self, key: str, error: Exception) -> None:
-        self.counts[key] = self.counts.get(key, 0) + 1
+        with self._lock:
+            self.counts[key] = self.counts.get(key, 0) + 1
         now = time.monotonic()
         last, in_burst = self._burst.get(key, (-1e9, 0))
         if now - last > DROP_BURST_GAP_S:
@@ -144,7 +147,12 @@ class DropCounter:
 
     @property
     def total(self) -> int:
-        return sum(self.counts.values())
+        return sum(self.snapshot().values())
+
+    def snapshot(self) -> dict[str, int]:
+        """The counts now (safe from another thread)."""
+        with self._lock:
+            return dict(self.counts)
 
 
 # --- publishers and the node ------------------------------------------------------------------
@@ -292,8 +300,14 @@ class Node:
         self._dispatch(topic, msg)
 
     def _dispatch(self, topic: str, msg: Any) -> None:
-        for handler in self._handlers[topic]:
-            handler(msg)
+        try:
+            for handler in self._handlers[topic]:
+                handler(msg)
+        except (ValueError, KeyError, IndexError) as exc:
+            # A message that decodes but lacks what its handler needs (a JointState without
+            # the head's joint): malformed all the same, dropped and counted.
+            self.drops.drop(TOPICS[topic].key(self.namespace), exc)
+            return
         if not self._gates or topic == "clock":
             return
         stamp = _stamp_ns(msg)
@@ -326,7 +340,7 @@ class Node:
             "clock": self.clock_mode,
             "subscribes": sorted(TOPICS[t].key(self.namespace) for t in self._handlers),
             "publishes": sorted(self._publishes),
-            "dropped": dict(self.drops.counts),
+            "dropped": self.drops.snapshot(),
             **self._info,
         }
 
@@ -411,8 +425,24 @@ def service_parser(name: str, description: str) -> argparse.ArgumentParser:
         help="override a parameter (repeatable)",
     )
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop when the process that started this one dies (a launcher)",
+    )
     add_connection_args(parser)
     return parser
+
+
+def add_target_arg(parser: argparse.ArgumentParser) -> None:
+    """``--target FILE``: the scenario file whose ``[target]`` is the goal (common/goal.py);
+    a controller reads nothing else of it."""
+    parser.add_argument(
+        "--target",
+        required=True,
+        metavar="SCENARIO",
+        help="scenario file whose [target] is the goal (tag id, size, standoff)",
+    )
 
 
 def install_stop_handlers() -> threading.Event:
@@ -426,6 +456,20 @@ def install_stop_handlers() -> threading.Event:
     signal.signal(signal.SIGINT, handle)
     signal.signal(signal.SIGTERM, handle)
     return stop
+
+
+def stop_with_parent(stop: threading.Event) -> None:
+    """Set ``stop`` once this process's parent has died (it is then re-parented), so a
+    launcher killed without its cleanup leaves no service running."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while not stop.wait(PARENT_POLL_S):
+            if os.getppid() != parent:
+                log.warning("the launcher is gone: stopping")
+                stop.set()
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def configure_logging(level: str, name: str) -> None:
@@ -473,6 +517,8 @@ def run_service(service: Service, argv: Iterable[str] | None = None) -> int:
         print(f"{service.name}: {exc}", file=sys.stderr)
         return 2
     stop = install_stop_handlers()
+    if args.exit_with_parent:
+        stop_with_parent(stop)
     with zenoh.open(zenoh_config(args)) as session:
         node = Node(
             service.name, session, args.namespace, args.clock, info=service.node_info(args, params)

@@ -29,6 +29,7 @@ from common.messages import (
 )
 
 DEFAULT_NAMESPACE = "tiago"
+MODE_IBVS, MODE_SPIRAL = 0, 1  # the values of NS/mix/mode: which controller drives the base
 _NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
 
 

@@ -15,13 +15,16 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
 import zenoh
+
+from deploy.services import CONTROLLERS, SERVICE_MODULES, service
 
 log = logging.getLogger(__name__)
 
@@ -88,10 +91,45 @@ def service_command(
         *LINK_FLAGS[link],
         "--connect",
         connect,
+        "--exit-with-parent",
     ]
     for override in overrides:
         command += ["--set", override]
     return command + list(extra)
+
+
+def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
+    """``SERVICE.NAME=VALUE`` → {SERVICE: [NAME=VALUE]}; ValueError names a bad one."""
+    by_service: dict[str, list[str]] = {name: [] for name in SERVICE_MODULES}
+    for item in overrides:
+        service, dot, rest = item.partition(".")
+        if not dot or service not in by_service or "=" not in rest:
+            raise ValueError(
+                f"--set {item!r}: expected SERVICE.NAME=VALUE with SERVICE one of "
+                f"{', '.join(SERVICE_MODULES)}"
+            )
+        by_service[service].append(rest)
+    return by_service
+
+
+def takes_target(name: str) -> bool:
+    """Whether service ``name`` reads the goal from ``--target SCENARIO``, as its own flags say
+    (so the list cannot drift from the services)."""
+    return any("--target" in action.option_strings for action in service(name).parser()._actions)
+
+
+def pipeline_flags(
+    scenario_file: str, overrides: Mapping[str, Sequence[str]], awaits: Sequence[str] = ()
+) -> dict[str, list[str]]:
+    """The flags each service needs for one scenario beyond the common ones: the goal for the
+    controllers, the spiral's overrides for the mixer (it reads the spiral's α*), and for the sim
+    its scenario and the services (the controllers and ``awaits``) its clock waits for."""
+    extra = {
+        name: ["--target", scenario_file] if takes_target(name) else [] for name in SERVICE_MODULES
+    }
+    extra["mixer"] += [arg for o in overrides.get("spiral", ()) for arg in ("--spiral-set", o)]
+    extra["sim"] += ["--scenario", scenario_file, "--await", *CONTROLLERS, *awaits]
+    return extra
 
 
 @dataclass
@@ -128,7 +166,12 @@ class Processes:
 
     def stop(self, grace_s: float = STOP_GRACE_S) -> None:
         """SIGINT every process (a clean shutdown), SIGKILL any left after ``grace_s``; no
-        process is left behind."""
+        process is left behind, even if this process is interrupted meanwhile (the signals are
+        held off until every process is gone)."""
+        with _signals_held():
+            self._stop(grace_s)
+
+    def _stop(self, grace_s: float) -> None:
         for proc in self.procs.values():
             if proc.poll() is None:
                 _signal_group(proc, signal.SIGINT)
@@ -159,6 +202,20 @@ class Processes:
     @property
     def pids(self) -> list[int]:
         return [p.pid for p in self.procs.values()]
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM ignored meanwhile (main thread only: others cannot set handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _signal_group(proc: subprocess.Popen, sig: int) -> None:

@@ -22,7 +22,6 @@ from common.topics import TOPICS
 
 log = logging.getLogger(__name__)
 
-NS_PER_S = 1e9
 OUTCOMES = ("arrived", "collision", "timeout", "target_lost", "error")
 # Stage latencies from the propagated stamps: the first arrival of a message stamped t, less
 # the arrival of the tick's clock (published with the sensors of tick t).

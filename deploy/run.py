@@ -29,11 +29,13 @@ from deploy.launch import (
     Processes,
     endpoint,
     free_port,
+    pipeline_flags,
     router_config,
     service_command,
+    split_overrides,
 )
 from deploy.record import Recorder, metrics, write_trace
-from deploy.services import CONTROLLERS, SERVICE_MODULES
+from deploy.services import SERVICE_MODULES
 from services.mixer.criteria import CRITERIA
 from sim_bridge.scenario import ScenarioError, load_scenario
 
@@ -66,26 +68,10 @@ class RunConfig:
     cancel: threading.Event | None = None  # set from another thread to stop the run
 
 
-def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
-    """``SERVICE.NAME=VALUE`` → {SERVICE: [NAME=VALUE]}; ValueError names a bad one."""
-    by_service: dict[str, list[str]] = {name: [] for name in SERVICE_MODULES}
-    for item in overrides:
-        service, dot, rest = item.partition(".")
-        if not dot or service not in by_service or "=" not in rest:
-            raise ValueError(
-                f"--set {item!r}: expected SERVICE.NAME=VALUE with SERVICE one of "
-                f"{', '.join(SERVICE_MODULES)}"
-            )
-        by_service[service].append(rest)
-    return by_service
-
-
 def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dict[str, list[str]]:
     overrides = split_overrides(config.overrides)
     overrides["mixer"].append(f"criterion={config.criterion}")
-    extra = {name: ["--target", scenario_file] for name in ("detector", "spiral", "ibvs", "mixer")}
-    extra["mixer"] += [arg for o in overrides["spiral"] for arg in ("--spiral-set", o)]
-    extra["sim"] = ["--scenario", scenario_file, "--await", *CONTROLLERS, RECORDER]
+    extra = pipeline_flags(scenario_file, overrides, awaits=(RECORDER,))
     return {
         name: service_command(
             name,
@@ -94,7 +80,7 @@ def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dic
             config.clock,
             config.profile,
             overrides[name],
-            extra.get(name, []),
+            extra[name],
         )
         for name in SERVICE_MODULES
     }

@@ -31,9 +31,16 @@ from common.liveliness import Liveliness
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
 from common.topics import DEFAULT_NAMESPACE, check_namespace
-from deploy.launch import LOOPBACK, STOP_GRACE_S, client_config, endpoint, service_command
+from deploy.launch import (
+    LOOPBACK,
+    STOP_GRACE_S,
+    client_config,
+    endpoint,
+    pipeline_flags,
+    service_command,
+    split_overrides,
+)
 from deploy.router import CONFIG_DIR, ROUTER_CONFIG
-from deploy.run import split_overrides
 from deploy.services import CONTROLLERS, SERVICE_MODULES, service
 from sim_bridge.scenario import ScenarioError, load_scenario, resolve
 
@@ -217,13 +224,9 @@ def program_commands(deployment: Deployment) -> dict[str, list[str]]:
     by_service = split_overrides(deployment.overrides)
     link = "peer" if deployment.hosts_router else "client"
     zenoh_file = ONE_HOST_CONFIG if deployment.hosts_router else MULTI_HOST_CONFIG
-    scenario = str(deployment.scenario_file)
-    extra = {name: ["--config", str(zenoh_file)] for name in SERVICE_MODULES}
-    for name in SERVICE_MODULES:
-        if takes_target(name):
-            extra[name] += ["--target", scenario]
-    extra["mixer"] += [arg for o in by_service["spiral"] for arg in ("--spiral-set", o)]
-    extra["sim"] += ["--scenario", scenario, "--await", *CONTROLLERS]
+    extra = pipeline_flags(str(deployment.scenario_file), by_service)
+    for flags in extra.values():
+        flags += ["--config", str(zenoh_file)]
     commands = {}
     if deployment.hosts_router:
         commands[ROUTER] = [
@@ -248,12 +251,6 @@ def program_commands(deployment: Deployment) -> dict[str, list[str]]:
                 link=link,
             )
     return commands
-
-
-def takes_target(name: str) -> bool:
-    """Whether service ``name`` reads the goal from ``--target SCENARIO``, as its own flags say
-    (so the list cannot drift from the services)."""
-    return any("--target" in action.option_strings for action in service(name).parser()._actions)
 
 
 def _value(text: str) -> str:

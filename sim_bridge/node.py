@@ -79,7 +79,7 @@ def build(
                 node.key("head_command"), ValueError(f"no {robot.head_pan_joint} in joint_names")
             )
             return
-        sim.set_head_target(target)
+        sim.set_head_target(target, msg.points[0].time_from_start.s)
         commands.head_ns = msg.header.stamp.ns
 
     def publish(tick: Tick) -> None:

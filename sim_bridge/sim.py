@@ -20,7 +20,7 @@ from types import TracebackType
 import mujoco
 import numpy as np
 
-from common.messages import Clock, Image, JointState, LaserScan, SimTruth, Time
+from common.messages import NS_PER_S, Clock, Image, JointState, LaserScan, SimTruth, Time
 from common.robot import Robot
 from sim_bridge import robot as robot_mjcf
 from sim_bridge.actuation import BaseDrive, HeadDrive
@@ -29,8 +29,6 @@ from sim_bridge.scenario import Scenario
 from sim_bridge.sensors import Camera, Joints, Laser
 from sim_bridge.truth import Truth
 from sim_bridge.world import build_model
-
-NS_PER_S = 1_000_000_000
 
 
 @dataclass(frozen=True)

@@ -4,15 +4,27 @@ each other."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 import zenoh
 
-from deploy.launch import client_config, endpoint, free_port, router_config
+from common.liveliness import Liveliness
+from deploy.launch import (
+    Processes,
+    client_config,
+    endpoint,
+    free_port,
+    pipeline_flags,
+    router_config,
+    service_command,
+)
+from deploy.services import SERVICE_MODULES
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -55,3 +67,46 @@ def live_processes(namespace: str) -> list[str]:
 @pytest.fixture
 def processes_of():
     return live_processes
+
+
+PIPELINE_START_TIMEOUT_S = 90.0
+
+
+@dataclass
+class Pipeline:
+    """A running pipeline: the router's endpoint, the namespace, the services' processes and
+    the test's own session (the router's)."""
+
+    connect: str
+    namespace: str
+    processes: Processes
+    session: zenoh.Session
+
+
+@contextlib.contextmanager
+def running_pipeline(
+    scenario_file: Path, clock: str, log_dir: Path, profile: str = "default"
+) -> Iterator[Pipeline]:
+    """A router hosted here and every service as its own process, as ``reactive-nav run``
+    starts them, until every liveliness token is up; all stopped on exit."""
+    connect = endpoint(free_port())
+    namespace = f"test_{uuid.uuid4().hex[:10]}"
+    processes = Processes(log_dir)
+    extra = pipeline_flags(str(scenario_file), {})
+    with zenoh.open(router_config(connect)) as session:
+        liveliness = Liveliness(session, namespace)
+        try:
+            for name in SERVICE_MODULES:
+                processes.start(
+                    name, service_command(name, connect, namespace, clock, profile, (), extra[name])
+                )
+            missing = liveliness.wait_for(
+                SERVICE_MODULES, PIPELINE_START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
+            )
+            if missing:
+                logs = "\n".join(f"{n}:\n{processes.log_tail(n)}" for n in sorted(missing))
+                pytest.fail(f"not alive: {', '.join(sorted(missing))}\n{logs}")
+            yield Pipeline(connect, namespace, processes, session)
+        finally:
+            processes.stop()
+            liveliness.close()

@@ -13,7 +13,7 @@ from common.camera import corners_to_features
 from common.goal import load_target
 from common.lockstep import on_image
 from common.messages import Float32MultiArray, Image, TagDetection
-from common.node import Node, Service, run_service
+from common.node import Node, Service, add_target_arg, run_service
 from common.robot import load_robot
 from services.detector.detection import (
     PARAMS_FILE,
@@ -24,15 +24,6 @@ from services.detector.detection import (
 )
 
 LOST_FEATURES = [math.nan] * 8
-
-
-def add_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--target",
-        required=True,
-        metavar="SCENARIO",
-        help="scenario file whose [target] gives the tag id",
-    )
 
 
 def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
@@ -71,7 +62,9 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
     node.trigger(detect, topics=["image"], when=on_image, needs={"image": on_image})
 
 
-SERVICE = Service("detector", __doc__.split("\n")[0], DetectorParams, PARAMS_FILE, build, add_args)
+SERVICE = Service(
+    "detector", __doc__.split("\n")[0], DetectorParams, PARAMS_FILE, build, add_target_arg
+)
 
 
 def main(argv: list[str] | None = None) -> int:

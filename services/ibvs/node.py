@@ -12,20 +12,11 @@ import numpy as np
 from common.goal import load_target
 from common.lockstep import every_tick, on_image
 from common.messages import Float32MultiArray, JointState
-from common.node import Node, Service, run_service
+from common.node import Node, Service, add_target_arg, run_service
 from common.robot import load_robot
 from services.ibvs.law import PARAMS_FILE, IbvsParams, ibvs_command
 
 NO_COMMAND = [math.nan] * 3
-
-
-def add_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--target",
-        required=True,
-        metavar="SCENARIO",
-        help="scenario file whose [target] defines s*",
-    )
 
 
 def build(node: Node, params: IbvsParams, args: argparse.Namespace) -> None:
@@ -58,7 +49,7 @@ def build(node: Node, params: IbvsParams, args: argparse.Namespace) -> None:
     )
 
 
-SERVICE = Service("ibvs", __doc__.split("\n")[0], IbvsParams, PARAMS_FILE, build, add_args)
+SERVICE = Service("ibvs", __doc__.split("\n")[0], IbvsParams, PARAMS_FILE, build, add_target_arg)
 
 
 def main(argv: list[str] | None = None) -> int:

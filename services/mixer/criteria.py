@@ -24,12 +24,12 @@ import numpy as np
 from common.odometry import Odometry
 from common.params import ParamError, positive
 from common.robot import Robot
+from common.topics import MODE_IBVS, MODE_SPIRAL
 from services.mixer.guard import forward_blocked, in_corridor
 from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
 CRITERIA = ("fixed", "prediction")
-MODE_IBVS, MODE_SPIRAL = 0, 1
 SPIRAL_STATES = (1, 2)
 
 
@@ -49,6 +49,7 @@ class MixerParams:
     arrive_px: float
     arrive_hold_s: float
     lost_timeout_s: float
+    input_timeout_s: float
     fresh_features_only: bool
     track_lost_tag: bool
     search_after_s: float
@@ -117,6 +118,8 @@ class MixerInputs:
     tag_visible: bool
     odometry: Odometry | None = None
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    dt_s: float | None = None  # until the next tick; None: 1/rate_hz
+    stale: bool = False  # an input stopped coming (its stage died): stop
 
 
 @dataclass(frozen=True)
@@ -146,9 +149,12 @@ class MixerOutput:
     entered_spiral: bool
     searching: bool = False
     guard: bool = False
+    stale: bool = False
 
     @property
     def controller(self) -> str:
+        if self.stale:
+            return "stale"
         if self.arrived or self.target_lost:
             return "stop"
         if self.searching:
@@ -288,12 +294,18 @@ def _search(
 
 
 def _limited(
-    v: float, omega: float, head_target: float, head_pan: float, params: MixerParams, robot: Robot
+    v: float,
+    omega: float,
+    head_target: float,
+    head_pan: float,
+    dt_s: float,
+    params: MixerParams,
+    robot: Robot,
 ) -> tuple[float, float, float]:
     """Every command within the robot's limits (when ``limit_commands``)."""
     if not params.limit_commands:
         return v, omega, head_target
-    step = robot.head_max_pan_speed_radps * params.period_s
+    step = robot.head_max_pan_speed_radps * dt_s
     head = float(np.clip(head_target, head_pan - step, head_pan + step))
     limit = robot.head_pan_limit_rad
     return (
@@ -353,6 +365,20 @@ def step(
         target_lost=lost,
         tag=tag,
     )
+    if inputs.stale and not (arrived or lost):
+        out = MixerOutput(
+            0.0,
+            0.0,
+            inputs.head_pan,
+            state.state,
+            _mode(state.state),
+            False,
+            False,
+            error_px,
+            False,
+            stale=True,
+        )
+        return new, out
     if arrived or lost:
         out = MixerOutput(
             0.0,
@@ -378,7 +404,8 @@ def step(
         v, omega, omega_p = ibvs
     else:
         v, omega, omega_p = 0.0, 0.0, 0.0  # no fresh features: IBVS has nothing to say
-    head_target = inputs.head_pan + omega_p * params.period_s  # App. F: θ_p += ω_p/hz
+    dt = inputs.dt_s if inputs.dt_s is not None else params.period_s
+    head_target = inputs.head_pan + omega_p * dt  # App. F: θ_p += ω_p/hz
     in_search = searching and features is None
     if in_search:
         head_target, turn = _search(inputs, tag, lost_for, machine, params, robot)
@@ -397,7 +424,7 @@ def step(
         )
         v = 0.0 if guarded else v
     if robot is not None:
-        v, omega, head_target = _limited(v, omega, head_target, inputs.head_pan, params, robot)
+        v, omega, head_target = _limited(v, omega, head_target, inputs.head_pan, dt, params, robot)
     entered = machine in SPIRAL_STATES and state.state not in SPIRAL_STATES
     out = MixerOutput(
         v, omega, head_target, machine, mode, False, False, error_px, entered, in_search, guarded

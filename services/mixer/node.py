@@ -17,6 +17,7 @@ from common import params as params_mod
 from common.goal import load_target
 from common.lockstep import every_tick, on_image, on_scan
 from common.messages import (
+    NS_PER_S,
     Float32MultiArray,
     Header,
     Int32,
@@ -28,7 +29,7 @@ from common.messages import (
     Time,
     Twist,
 )
-from common.node import Node, Service, run_service
+from common.node import Node, Service, add_target_arg, run_service
 from common.odometry import Odometry
 from common.robot import load_robot
 from services.mixer.criteria import (
@@ -43,16 +44,12 @@ from services.mixer.guard import scan_points
 from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
 from services.spiral.law import SpiralParams
 
-NS_PER_S = 1e9
+INPUTS = ("ibvs_cmd", "spiral_cmd", "spiral_center", "nb_obst", "joint_states", "vf", "scan")
+COMMANDS = ("ibvs_cmd", "spiral_cmd")
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--target",
-        required=True,
-        metavar="SCENARIO",
-        help="scenario file whose [target] defines s*",
-    )
+    add_target_arg(parser)
     parser.add_argument(
         "--spiral-set",
         action="append",
@@ -94,7 +91,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         name: node.publisher(name) for name in ("mix_mode", "mix_status", "head_command", "cmd_vel")
     }
     latest = Latest()
-    head_point_time = Time.from_s(params.period_s)
+    heard: dict[str, int] = {}  # each input's latest stamp (ns), to tell a dead stage
 
     def on_ibvs(msg: Float32MultiArray) -> None:
         latest.ibvs_cmd = np.asarray(msg.data)
@@ -132,8 +129,20 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         if latest.visible:
             latest.features = s
 
+    def stale(now_ns: int) -> bool:
+        """An input older than ``input_timeout_s`` (or never heard once the clock ran that
+        long): its stage died or hangs, and the robot must stop. Never in lockstep, where the
+        tick waits for its inputs."""
+        if node.lockstep or params.input_timeout_s <= 0:
+            return False
+        limit = round(params.input_timeout_s * NS_PER_S)
+        return any(now_ns - heard.get(topic, 0) > limit for topic in INPUTS)
+
     def tick() -> None:
+        if latest.odometry is None:
+            return  # no joint state yet: the head's angle is unknown, send nothing
         stamp_ns = node.tick_ns
+        dt_s = node.clock.period_ns / NS_PER_S if node.lockstep else params.period_s
         inputs = MixerInputs(
             stamp_ns / NS_PER_S,
             latest.ibvs_cmd,
@@ -145,6 +154,8 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             latest.visible,
             latest.odometry,
             latest.points,
+            dt_s,
+            stale(stamp_ns),
         )
         latest.state, out = step(latest.state, inputs, params, goal, robot)
         header = Header.at(stamp_ns)
@@ -164,21 +175,27 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
                 latest.image_stamp_ns,
             )
         )
-        point = JointTrajectoryPoint([out.head_target, 0.0], [], head_point_time)
+        point = JointTrajectoryPoint([out.head_target, 0.0], [], Time.from_s(dt_s))
         outputs["head_command"].put(
             JointTrajectory(header, [robot.head_pan_joint, robot.head_tilt_joint], [point])
         )
         outputs["cmd_vel"].put(Twist.planar(header, out.v, out.omega))
 
-    node.on("ibvs_cmd", on_ibvs)
-    node.on("spiral_cmd", on_spiral)
-    node.on("spiral_center", on_center)
-    node.on("nb_obst", on_count)
-    node.on("joint_states", on_joints)
-    node.on("vf", on_features)
-    node.on("scan", on_laser)
+    handlers = {
+        "ibvs_cmd": on_ibvs,
+        "spiral_cmd": on_spiral,
+        "spiral_center": on_center,
+        "nb_obst": on_count,
+        "joint_states": on_joints,
+        "vf": on_features,
+        "scan": on_laser,
+    }
+    for topic, handler in handlers.items():
+        node.on(topic, handler)
+        node.on(topic, lambda msg, topic=topic: heard.__setitem__(topic, msg.header.stamp.ns))
     node.trigger(
         tick,
+        topics=COMMANDS,  # realtime: at once on a new command too (latency), not only the timer
         period_s=params.period_s,
         when=every_tick,
         needs={

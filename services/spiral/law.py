@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from common.params import ParamError, positive
+from common.robot import Robot
+from common.topics import MODE_IBVS
 
 SIDES = ("fixed", "towards_target")
 HEAD_DEPTHS = ("fixed", "tag_size")
@@ -115,3 +117,46 @@ def head_omega(
 def mean_column(features: np.ndarray) -> float:
     """Y0: the mean of the 4 column features (odd entries of the 8)."""
     return float(np.mean(np.asarray(features, float)[1::2]))
+
+
+@dataclass
+class SpiralInputs:
+    """The latest of each input: O_s (d, θ), Y0 (None without valid features), θ_p, mode."""
+
+    d: float = math.nan
+    theta: float = math.nan
+    y0: float | None = None
+    depth_m: float | None = None  # the tag's, from its size; None: the fixed head_depth_m
+    head_pan: float = 0.0
+    mode: int = MODE_IBVS
+    law: SpiralLatch | None = None
+
+
+def spiral_command(
+    inputs: SpiralInputs, params: SpiralParams, robot: Robot
+) -> tuple[float, float, float]:
+    """(v, ω, ω_p); zero with no obstacle, as the seed."""
+    if not math.isfinite(inputs.d) or inputs.law is None:
+        return 0.0, 0.0, 0.0
+    omega = spiral_omega(inputs.d, inputs.theta, inputs.law)
+    if params.limit_omega:
+        omega = float(np.clip(omega, -robot.max_angular_radps, robot.max_angular_radps))
+    omega_p = 0.0
+    if inputs.y0 is not None:
+        depth = inputs.depth_m if inputs.depth_m is not None else params.head_depth_m
+        omega_p = head_omega(
+            inputs.y0,
+            inputs.head_pan,
+            inputs.law.v,
+            omega,
+            params.lambda_head,
+            robot.head_delta_m,
+            depth,
+        )
+    return inputs.law.v, omega, omega_p
+
+
+def target_side(inputs: SpiralInputs) -> float:
+    """+1 when the tag is to the robot's left, -1 to its right (its bearing θ_p + atan(Y0))."""
+    bearing = inputs.head_pan + (math.atan(inputs.y0) if inputs.y0 is not None else 0.0)
+    return 1.0 if bearing >= 0 else -1.0

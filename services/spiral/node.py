@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -15,70 +14,18 @@ from common.camera import depth_from_tag
 from common.goal import load_target
 from common.lockstep import every_tick, on_image, on_scan, previous_tick
 from common.messages import Float32MultiArray, Int32, JointState
-from common.node import Node, Service, run_service
-from common.robot import Robot, load_robot
-from services.mixer.criteria import MODE_IBVS
+from common.node import Node, Service, add_target_arg, run_service
+from common.robot import load_robot
+from common.topics import MODE_IBVS
 from services.spiral.law import (
     PARAMS_FILE,
-    SpiralLatch,
+    SpiralInputs,
     SpiralParams,
-    head_omega,
     latch,
     mean_column,
-    spiral_omega,
+    spiral_command,
+    target_side,
 )
-
-
-@dataclass
-class SpiralInputs:
-    """The latest of each input: O_s (d, θ), Y0 (None without valid features), θ_p, mode."""
-
-    d: float = math.nan
-    theta: float = math.nan
-    y0: float | None = None
-    depth_m: float | None = None  # the tag's, from its size; None: the fixed head_depth_m
-    head_pan: float = 0.0
-    mode: int = MODE_IBVS
-    law: SpiralLatch | None = None
-
-
-def spiral_command(
-    inputs: SpiralInputs, params: SpiralParams, robot: Robot
-) -> tuple[float, float, float]:
-    """(v, ω, ω_p); zero with no obstacle, as the seed."""
-    if not math.isfinite(inputs.d) or inputs.law is None:
-        return 0.0, 0.0, 0.0
-    omega = spiral_omega(inputs.d, inputs.theta, inputs.law)
-    if params.limit_omega:
-        omega = float(np.clip(omega, -robot.max_angular_radps, robot.max_angular_radps))
-    omega_p = 0.0
-    if inputs.y0 is not None:
-        depth = inputs.depth_m if inputs.depth_m is not None else params.head_depth_m
-        omega_p = head_omega(
-            inputs.y0,
-            inputs.head_pan,
-            inputs.law.v,
-            omega,
-            params.lambda_head,
-            robot.head_delta_m,
-            depth,
-        )
-    return inputs.law.v, omega, omega_p
-
-
-def target_side(inputs: SpiralInputs) -> float:
-    """+1 when the tag is to the robot's left, -1 to its right (its bearing θ_p + atan(Y0))."""
-    bearing = inputs.head_pan + (math.atan(inputs.y0) if inputs.y0 is not None else 0.0)
-    return 1.0 if bearing >= 0 else -1.0
-
-
-def add_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--target",
-        required=True,
-        metavar="SCENARIO",
-        help="scenario file whose [target] gives the tag's size",
-    )
 
 
 def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
@@ -129,7 +76,9 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
     )
 
 
-SERVICE = Service("spiral", __doc__.split("\n")[0], SpiralParams, PARAMS_FILE, build, add_args)
+SERVICE = Service(
+    "spiral", __doc__.split("\n")[0], SpiralParams, PARAMS_FILE, build, add_target_arg
+)
 
 
 def main(argv: list[str] | None = None) -> int:

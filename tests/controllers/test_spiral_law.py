@@ -1,6 +1,7 @@
 """The spiral law (eqs. 12-14) and the head law (App. D) on a kinematic unicycle."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,12 +11,15 @@ from common.robot import load_robot
 from services.ibvs.law import robot_jacobian
 from services.spiral.law import (
     PARAMS_FILE,
+    SpiralInputs,
     SpiralParams,
     alpha_d,
     head_omega,
     latch,
     normalised_distance_error,
+    spiral_command,
     spiral_omega,
+    target_side,
 )
 
 SPIRAL = params.load(SpiralParams, PARAMS_FILE)
@@ -108,3 +112,23 @@ def test_side_towards_target_turns_the_spiral_towards_the_tag() -> None:
     assert latch(towards, 2.0, target_side=+1.0).alpha_star == pytest.approx(-math.pi / 2)
     assert latch(towards, 2.0, target_side=-1.0).alpha_star == pytest.approx(math.pi / 2)
     assert latch(SPIRAL, 2.0, target_side=+1.0).alpha_star == pytest.approx(math.pi / 2)
+
+
+def test_spiral_command_saturates_omega_and_stands_without_obstacle() -> None:
+    robot = load_robot()
+    thesis = params.load(SpiralParams, PARAMS_FILE, profile="thesis")
+    near_and_ahead = SpiralInputs(
+        d=0.5, theta=0.0, y0=0.1, head_pan=0.2, mode=1, law=latch(SPIRAL, 0.8)
+    )
+    v, omega, _ = spiral_command(near_and_ahead, SPIRAL, robot)
+    assert v == SPIRAL.v_mps and abs(omega) == robot.max_angular_radps
+    _, omega, _ = spiral_command(replace(near_and_ahead, law=latch(thesis, 0.8)), thesis, robot)
+    assert abs(omega) > robot.max_angular_radps  # the seed's ω is not saturated
+    assert spiral_command(replace(near_and_ahead, d=math.nan), SPIRAL, robot) == (0.0, 0.0, 0.0)
+    no_tag = replace(near_and_ahead, y0=None)
+    assert spiral_command(no_tag, SPIRAL, robot)[2] == 0.0  # no features: the head holds
+
+
+def test_target_side_is_the_tags_bearing() -> None:
+    assert target_side(SpiralInputs(y0=0.1, head_pan=0.0)) == 1.0
+    assert target_side(SpiralInputs(y0=0.1, head_pan=-0.5)) == -1.0

@@ -9,7 +9,6 @@ import re
 import subprocess
 import sys
 import threading
-import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +17,10 @@ import numpy as np
 import pytest
 import zenoh
 
-from common.liveliness import Liveliness
 from common.messages import Header, LaserScan, Time
 from common.topics import TOPICS
-from deploy.launch import Processes, endpoint, free_port, router_config, service_command
-from deploy.services import CONTROLLERS, SERVICE_MODULES
+from deploy.services import SERVICE_MODULES
+from tests.conftest import running_pipeline
 
 pytestmark = pytest.mark.integration
 
@@ -88,38 +86,10 @@ def run_inspect(connect: str, namespace: str, *args: str) -> subprocess.Complete
     )
 
 
-def service_extra(name: str) -> list[str]:
-    """The flags deploy.run gives each service, the sim awaiting only the controllers."""
-    if name in ("detector", "ibvs", "mixer"):
-        return ["--target", str(SCENARIO)]
-    if name == "sim":
-        return ["--scenario", str(SCENARIO), "--await", *CONTROLLERS]
-    return []
-
-
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Pipeline]:
-    connect = endpoint(free_port())
-    namespace = f"test_{uuid.uuid4().hex[:10]}"
-    processes = Processes(tmp_path_factory.mktemp("inspect") / "logs")
-    with zenoh.open(router_config(connect)) as session:
-        liveliness = Liveliness(session, namespace)
-        try:
-            for name in SERVICE_MODULES:
-                command = service_command(
-                    name, connect, namespace, "realtime", "default", (), service_extra(name)
-                )
-                processes.start(name, command)
-            missing = liveliness.wait_for(
-                SERVICE_MODULES, START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
-            )
-            if missing:
-                logs = "\n".join(f"{n}:\n{processes.log_tail(n)}" for n in sorted(missing))
-                pytest.fail(f"not alive: {', '.join(sorted(missing))}\n{logs}")
-            yield Pipeline(connect, namespace)
-        finally:
-            processes.stop()
-            liveliness.close()
+    with running_pipeline(SCENARIO, "realtime", tmp_path_factory.mktemp("inspect")) as running:
+        yield Pipeline(running.connect, running.namespace)
 
 
 def test_list_shows_every_service_with_its_keys(pipeline: Pipeline) -> None:
