@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import statistics
 import sys
 import threading
@@ -212,6 +213,7 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(list(argv))
     configure_logging(args.log_level, "suite")
+    signal.signal(signal.SIGTERM, _interrupt)  # as Ctrl-C: every run stops and writes its record
     started = time.monotonic()
     try:
         runs = run_suite(
@@ -236,6 +238,10 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
         f"{args.out / 'suite.json'}"
     )
     return 0
+
+
+def _interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 def summary_table(table: dict[str, dict[str, Any]]) -> str:
