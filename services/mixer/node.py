@@ -159,6 +159,12 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         )
         latest.state, out = step(latest.state, inputs, params, goal, robot)
         header = Header.at(stamp_ns)
+        # The commands first: the sim (in lockstep) waits for them to take its next step.
+        point = JointTrajectoryPoint([out.head_target, 0.0], [], Time.from_s(dt_s))
+        outputs["head_command"].put(
+            JointTrajectory(header, [robot.head_pan_joint, robot.head_tilt_joint], [point])
+        )
+        outputs["cmd_vel"].put(Twist.planar(header, out.v, out.omega))
         outputs["mix_mode"].put(Int32(header, out.mode))
         outputs["mix_status"].put(
             MixStatus(
@@ -175,11 +181,6 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
                 latest.image_stamp_ns,
             )
         )
-        point = JointTrajectoryPoint([out.head_target, 0.0], [], Time.from_s(dt_s))
-        outputs["head_command"].put(
-            JointTrajectory(header, [robot.head_pan_joint, robot.head_tilt_joint], [point])
-        )
-        outputs["cmd_vel"].put(Twist.planar(header, out.v, out.omega))
 
     handlers = {
         "ibvs_cmd": on_ibvs,
