@@ -100,17 +100,27 @@ def test_prediction_transform_is_the_inverse_of_eq_15() -> None:
     assert predicted_center(2.0, 0.0, 0.5, 0.0, 1.0) == pytest.approx((1.5, 0.0))
 
 
-@pytest.mark.parametrize("mixer", [FIXED, PREDICTION])
-def test_no_flip_flop_at_a_threshold(mixer: MixerParams) -> None:
-    """A distance dithering around each threshold changes the state once, not back and forth."""
+NEAR_ONLY = params.load(MixerParams, PARAMS_FILE, {"criterion": "prediction"})  # default profile
+
+
+@pytest.mark.parametrize(
+    ("mixer", "state", "threshold", "angle_deg"),
+    [
+        (FIXED, 0, FIXED.fixed_enter_m, 0.0),  # 0→1 at 0.8 m
+        (FIXED, 3, FIXED.fixed_exit_m, 150.0),  # 3→0 at 1.35 m
+        (PREDICTION, 3, PREDICTION.prediction_exit_m, 150.0),  # 3→0 at 1.0 m
+        (NEAR_ONLY, 0, NEAR_ONLY.prediction_max_enter_m, 0.0),  # 0→1 only within 1.5 m
+    ],
+)
+def test_no_flip_flop_at_a_threshold(mixer, state, threshold, angle_deg) -> None:
+    """A distance dithering around a threshold changes the state once, not back and forth:
+    leaving the state needs another threshold (the hysteresis of Figs. 14-15)."""
     rng = np.random.default_rng(5)
-    enter = mixer.fixed_enter_m if mixer is FIXED else 2.0
-    exit_m = mixer.fixed_exit_m if mixer is FIXED else mixer.prediction_exit_m
-    for state, threshold, angle in [(0, enter, 0.0), (3, exit_m, deg(150))]:
-        states = [state]
-        for d in threshold + rng.normal(0, 0.02, 200):
-            states.append(next_state(states[-1], inputs(center=(d, angle)), FORWARD, mixer, GOAL))
-        assert sum(a != b for a, b in itertools.pairwise(states)) == 1
+    states = [state]
+    for d in threshold + rng.normal(0, 0.02, 200):
+        given = inputs(center=(d, deg(angle_deg)))
+        states.append(next_state(states[-1], given, FORWARD, mixer, GOAL))
+    assert sum(a != b for a, b in itertools.pairwise(states)) == 1
 
 
 def test_commands_follow_the_state() -> None:
