@@ -224,9 +224,10 @@ def program_commands(deployment: Deployment) -> dict[str, list[str]]:
     by_service = split_overrides(deployment.overrides)
     link = "peer" if deployment.hosts_router else "client"
     zenoh_file = ONE_HOST_CONFIG if deployment.hosts_router else MULTI_HOST_CONFIG
-    extra = pipeline_flags(str(deployment.scenario_file), by_service)
-    for flags in extra.values():
-        flags += ["--config", str(zenoh_file)]
+    extra = {
+        name: ["--config", str(zenoh_file), *flags]
+        for name, flags in pipeline_flags(str(deployment.scenario_file), by_service).items()
+    }
     commands = {}
     if deployment.hosts_router:
         commands[ROUTER] = [

@@ -31,6 +31,13 @@ class ObstacleMemory:
     odometry: Odometry | None = None
 
 
+def beyond_laser_view_rad(point: Point, robot: Robot) -> float:
+    """How far (rad) ``point``'s bearing from the laser lies beyond the laser's angles (0 or
+    less inside)."""
+    bearing = math.atan2(point[1], point[0] - robot.laser_x_m)
+    return max(robot.laser_angle_min_rad - bearing, bearing - robot.laser_angle_max_rad)
+
+
 def in_laser_view(point: Point, robot: Robot, margin_rad: float) -> bool:
     """Whether the laser would see ``point``: within its angles (less ``margin_rad``) and
     range."""
@@ -49,9 +56,11 @@ def recall(
     memory_s: float,
     margin_rad: float,
     robot: Robot,
+    max_beyond_rad: float = math.pi,
 ) -> tuple[ObstacleMemory, Point | None, int]:
     """(memory, O_s to publish, count): what the scan found, else the remembered O_s while
-    it is out of the laser's view and younger than ``memory_s`` (0: no memory)."""
+    it is out of the laser's view, no more than ``max_beyond_rad`` past its edge (one well
+    behind the robot is no reason to turn), and younger than ``memory_s`` (0: no memory)."""
     if seen is not None:
         return ObstacleMemory(seen, count, t_s, odometry), seen, count
     if memory.point is None or memory_s <= 0 or t_s - memory.seen_s > memory_s:
@@ -59,6 +68,7 @@ def recall(
     point = memory.point
     if odometry is not None and memory.odometry is not None:
         point = move_point(point, *base_motion(memory.odometry, odometry, robot))
-    if in_laser_view(point, robot, margin_rad):
+    beyond = beyond_laser_view_rad(point, robot)
+    if in_laser_view(point, robot, margin_rad) or beyond > max_beyond_rad:
         return ObstacleMemory(), None, 0
     return ObstacleMemory(point, memory.count, memory.seen_s, odometry), point, memory.count

@@ -81,6 +81,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
             params.memory_s,
             margin_rad,
             robot,
+            math.radians(params.memory_max_beyond_deg),
         )
         d, theta = (
             (math.hypot(*os_point), math.atan2(os_point[1], os_point[0]))

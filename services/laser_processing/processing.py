@@ -72,6 +72,7 @@ class LaserParams:
     barycentre: str
     memory_s: float
     memory_fov_margin_deg: float
+    memory_max_beyond_deg: float
 
     def check(self) -> None:
         params.positive(self, "cluster_jump_m", "barycentre_radius_m")

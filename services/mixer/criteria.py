@@ -59,6 +59,7 @@ class MixerParams:
     clear_exit_s: float
     prediction_max_enter_m: float
     ibvs_safety_m: float
+    ibvs_min_distance_m: float
     corridor_margin_m: float
     guard: bool
     guard_margin_m: float
@@ -198,19 +199,20 @@ def _mode(machine_state: int) -> int:
 def obstacle_closing(
     inputs: MixerInputs, ibvs_cmd: tuple[float, float, float], params: MixerParams, robot: Robot
 ) -> bool:
-    """O_s nearer than ``ibvs_safety_m`` and either in the corridor ahead or brought nearer by
-    the IBVS command over the prediction horizon (off when ``ibvs_safety_m`` is 0). The laser
-    sees an obstacle at 10 cm above the floor only: a sphere or an overhang is wider than it
-    looks, so an IBVS state must not brush past what it sees."""
+    """O_s in the corridor ahead nearer than ``ibvs_safety_m``, or brought nearer than
+    ``ibvs_min_distance_m`` by the IBVS command within the prediction horizon (off when
+    ``ibvs_safety_m`` is 0). The laser sees an obstacle 10 cm above the floor only: a sphere
+    or an overhang is wider than it looks, so an IBVS state must not brush past what it
+    sees; but passing it at a safe distance is no reason to circle it again."""
     d, theta = inputs.center
-    if params.ibvs_safety_m <= 0 or not d < params.ibvs_safety_m:
+    if params.ibvs_safety_m <= 0 or not math.isfinite(d):
         return False
     half_width = robot.footprint_radius_m + params.corridor_margin_m
     if in_corridor(d, theta, half_width, params.ibvs_safety_m):
         return True
     x0, y0 = d * math.cos(theta), d * math.sin(theta)
     x1, y1 = predicted_center(x0, y0, ibvs_cmd[0], ibvs_cmd[1], params.prediction_horizon_s)
-    return math.hypot(x1, y1) < d
+    return math.hypot(x1, y1) < min(d, params.ibvs_min_distance_m)
 
 
 def next_state(

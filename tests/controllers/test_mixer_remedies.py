@@ -180,6 +180,8 @@ def test_an_obstacle_ahead_in_state_3_sends_back_to_the_spiral() -> None:
     assert next_state(3, beside, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 3
     closing = inputs(center=(0.5, math.radians(60)), n=1)  # near, to the side, IBVS turns in
     assert next_state(3, closing, (0.2, 0.2, 0), DEFAULT, GOAL, ROBOT) == 1
+    passing = inputs(center=(0.58, math.radians(60)), n=1)  # passed at a safe distance
+    assert next_state(3, passing, (0.2, 0.0, 0), DEFAULT, GOAL, ROBOT) == 3
     behind = inputs(center=(0.5, math.radians(100)), n=1)  # near, but left behind
     assert next_state(3, behind, (0.2, -0.25, 0), DEFAULT, GOAL, ROBOT) == 3
 

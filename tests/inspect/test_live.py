@@ -22,7 +22,9 @@ from common.topics import TOPICS
 from deploy.services import SERVICE_MODULES
 from tests.conftest import running_pipeline
 
-pytestmark = pytest.mark.integration
+# Realtime: with the other heavy tests in one xdist group, so that no lockstep suite shares
+# the 2 cores while the laser's rate is measured against the wall clock.
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "sim_bridge" / "scenarios" / "armchair.toml"

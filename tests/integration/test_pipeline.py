@@ -95,7 +95,10 @@ def test_run_exits_zero_iff_arrived(tmp_path, namespace) -> None:
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["spiral", "--set", "d_star_m=abc"], "parameter 'd_star_m': expected float"),
+        (
+            ["spiral", "--target", "empty.toml", "--set", "d_star_m=abc"],
+            "parameter 'd_star_m': expected float",
+        ),
         (["mixer", "--target", "empty.toml", "--set", "criterion=best"], "criterion"),
         (["ibvs", "--target", "/no/such/room.toml"], "/no/such/room.toml: file not found"),
         (["sim", "--scenario", "no_such_scene"], "no_such_scene"),
