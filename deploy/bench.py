@@ -144,7 +144,7 @@ def bench_laws() -> dict[str, dict[str, float]]:
 
     return {
         "spiral_ms": timed(spiral_step),
-        "ibvs_ms": timed(lambda: ibvs_command(s, s_star, 0.1, robot.head_delta_m, ibvs)),
+        "ibvs_ms": timed(lambda: ibvs_command(s, s_star, 0.1, robot.head_delta_m, ibvs, 0.5)),
         "mixer_ms": timed(lambda: step(MixerState(), inputs, mixer, goal, robot)),
     }
 

@@ -31,6 +31,7 @@ from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 PARAMS_FILE = Path(__file__).with_name("params.toml")
 CRITERIA = ("fixed", "prediction")
 SPIRAL_STATES = (1, 2)
+HEAD_LIMIT_MARGIN_RAD = math.radians(1.0)  # "at the limit": within this of the pan stop
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class MixerParams:
     prediction_max_enter_m: float
     ibvs_safety_m: float
     ibvs_min_distance_m: float
+    head_limit_to_base: bool
     corridor_margin_m: float
     guard: bool
     guard_margin_m: float
@@ -252,6 +254,19 @@ def next_state(
     return 0 if d > exit_m else 3
 
 
+def base_turns_for_head(
+    omega: float, omega_p: float, head_pan: float, robot: Robot
+) -> tuple[float, float]:
+    """(ω, ω_p) with the head's turn passed to the base when the head is at its pan limit and
+    IBVS would turn it further: the camera's yaw rate -(ω + ω_p) (App. E's J) is kept, which
+    the blocked head alone cannot give. Without it IBVS can settle with the head against its
+    stop and the tag off-centre, the corners never within 5 px."""
+    limit = robot.head_pan_limit_rad - HEAD_LIMIT_MARGIN_RAD
+    if abs(head_pan) >= limit and omega_p * head_pan > 0:
+        return omega + omega_p, 0.0
+    return omega, omega_p
+
+
 def _leave_when_clear(
     machine: int, state: MixerState, inputs: MixerInputs, params: MixerParams
 ) -> tuple[int, float | None]:
@@ -404,6 +419,8 @@ def step(
         )
     elif ibvs is not None:
         v, omega, omega_p = ibvs
+        if params.head_limit_to_base and robot is not None:
+            omega, omega_p = base_turns_for_head(omega, omega_p, inputs.head_pan, robot)
     else:
         v, omega, omega_p = 0.0, 0.0, 0.0  # no fresh features: IBVS has nothing to say
     dt = inputs.dt_s if inputs.dt_s is not None else params.period_s

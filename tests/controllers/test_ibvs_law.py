@@ -24,7 +24,8 @@ from services.ibvs.law import (
 )
 
 ROBOT = load_robot()
-IBVS = params.load(IbvsParams, PARAMS_FILE)
+IBVS = params.load(IbvsParams, PARAMS_FILE)  # default profile: depth from the tag's size
+THESIS = params.load(IbvsParams, PARAMS_FILE, profile="thesis")  # z = 1, as the seed
 TAG, TAG_YAW, TAG_SIZE, STANDOFF = np.array([6.0, 0.0, 1.1]), math.pi, 0.5, 1.2
 CORNERS = tag_corners_world(TAG, TAG_YAW, TAG_SIZE)
 S_STAR = reference_features(
@@ -77,14 +78,15 @@ def in_view(s: np.ndarray) -> bool:
         (3.0, -1.5, 0.3, 0.1),
     ],
 )
-def test_every_corner_converges_within_2px_with_saturations(start) -> None:
+@pytest.mark.parametrize("ibvs", [THESIS, IBVS], ids=["thesis", "default"])
+def test_every_corner_converges_within_2px_with_saturations(start, ibvs) -> None:
     q = np.array(start, float)
-    dt, limits = 0.02, IBVS.limits
+    dt, limits = 0.02, ibvs.limits
     assert in_view(features(q))
     for _ in range(int(200 / dt)):
         s = features(q)
         assert in_view(s)
-        q_dot = ibvs_command(s, S_STAR, q[3], ROBOT.head_delta_m, IBVS)
+        q_dot = ibvs_command(s, S_STAR, q[3], ROBOT.head_delta_m, ibvs, TAG_SIZE)
         assert np.all(np.abs(q_dot) <= limits + 1e-12)
         v, omega, omega_p = q_dot
         q += dt * np.array([v * math.cos(q[2]), v * math.sin(q[2]), omega, omega_p])
@@ -95,7 +97,7 @@ def test_every_corner_converges_within_2px_with_saturations(start) -> None:
 
 def test_saturations_are_applied() -> None:
     far = features(np.array([-10.0, 0.0, 0.4, 0.0]))
-    q_dot = ibvs_command(far, S_STAR, 0.0, ROBOT.head_delta_m, IBVS)
+    q_dot = ibvs_command(far, S_STAR, 0.0, ROBOT.head_delta_m, IBVS, TAG_SIZE)
     assert np.any(np.isclose(np.abs(q_dot), IBVS.limits))
     assert np.all(np.abs(q_dot) <= IBVS.limits)
 

@@ -15,6 +15,7 @@ from services.mixer.criteria import (
     MixerInputs,
     MixerParams,
     MixerState,
+    base_turns_for_head,
     next_state,
     step,
 )
@@ -261,3 +262,10 @@ def test_estimate_without_features_follows_the_odometry() -> None:
     )
     assert later.point == pytest.approx((TAG[0] - 1.0, TAG[1]), abs=0.02)
     assert later.seen_s == 0.0
+
+
+def test_the_base_turns_for_a_head_at_its_stop() -> None:
+    limit = ROBOT.head_pan_limit_rad
+    assert base_turns_for_head(0.1, -0.2, -limit, ROBOT) == pytest.approx((-0.1, 0.0))
+    assert base_turns_for_head(0.1, 0.2, -limit, ROBOT) == (0.1, 0.2)  # back from the stop
+    assert base_turns_for_head(0.1, -0.2, 0.0, ROBOT) == (0.1, -0.2)  # nowhere near it
