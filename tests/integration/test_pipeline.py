@@ -45,6 +45,10 @@ def test_armchair_arrives_with_prediction_in_realtime(tmp_path, namespace) -> No
 
 
 def test_two_lockstep_runs_have_identical_pose_sequences(tmp_path, namespace) -> None:
+    """Bit for bit (the trace's poses, written as text from the float64 truth), up to the
+    cap: after it, how many more ticks the sim takes before the launcher stops it is not the
+    sim's business."""
+    cap_s = 25.0
     outs = []
     for i in range(2):
         config = RunConfig(
@@ -53,11 +57,11 @@ def test_two_lockstep_runs_have_identical_pose_sequences(tmp_path, namespace) ->
             namespace=f"{namespace}_{i}",
             progress=False,
             report=False,
-            max_sim_s=25.0,
+            max_sim_s=cap_s,
         )
         run_scenario(config)
-        outs.append(poses(config.out))
-    assert len(outs[0]) > 2000
+        outs.append([row for row in poses(config.out) if float(row[0]) <= cap_s])
+    assert len(outs[0]) == round(cap_s * 100) + 1  # every tick of 10 ms, from t = 0
     assert outs[0] == outs[1]
 
 
