@@ -32,6 +32,7 @@ PARAMS_FILE = Path(__file__).with_name("params.toml")
 CRITERIA = ("fixed", "prediction")
 SPIRAL_STATES = (1, 2)
 HEAD_LIMIT_MARGIN_RAD = math.radians(1.0)  # "at the limit": within this of the pan stop
+MAX_TICK_GAP = 5  # the head command integrates at most this many ticks' worth at once
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ class MixerParams:
     ibvs_safety_m: float
     ibvs_min_distance_m: float
     head_limit_to_base: bool
+    head_integrates_command: bool
+    head_resync_deg: float
     corridor_margin_m: float
     guard: bool
     guard_margin_m: float
@@ -135,6 +138,8 @@ class MixerState:
     arrived: bool = False
     target_lost: bool = False
     tag: TagEstimate = field(default_factory=TagEstimate)
+    head_command: float | None = None  # the last head target sent (rad)
+    last_tick_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -310,20 +315,41 @@ def _search(
     return 0.0, side * params.search_turn_radps
 
 
+def head_origin(
+    state: MixerState, inputs: MixerInputs, dt_s: float, params: MixerParams
+) -> tuple[float, float]:
+    """Where this tick's head target starts from, and the time its ω_p acts over.
+
+    The seed adds ω_p/hz to the measured angle (App. F). In realtime that angle is a
+    transport delay old, so the head falls behind and slows (the armchair in realtime: the
+    head at -0.04 rad where lockstep had -0.5, then IBVS settled 15 px off, the base 70°
+    askew). With ``head_integrates_command`` the mixer integrates its own command over the
+    time since the last tick, back to the measured angle when the head could not follow
+    (further than ``head_resync_deg``: on its stop, blocked)."""
+    command = state.head_command
+    if not params.head_integrates_command or command is None or state.last_tick_s is None:
+        return inputs.head_pan, dt_s
+    if abs(command - inputs.head_pan) > math.radians(params.head_resync_deg):
+        return inputs.head_pan, dt_s
+    elapsed = min(max(inputs.t_s - state.last_tick_s, 0.0), MAX_TICK_GAP * dt_s)
+    return command, elapsed
+
+
 def _limited(
     v: float,
     omega: float,
     head_target: float,
-    head_pan: float,
+    head_from: float,
     dt_s: float,
     params: MixerParams,
     robot: Robot,
 ) -> tuple[float, float, float]:
-    """Every command within the robot's limits (when ``limit_commands``)."""
+    """Every command within the robot's limits (when ``limit_commands``): the head target
+    within a tick's travel of ``head_from``."""
     if not params.limit_commands:
         return v, omega, head_target
     step = robot.head_max_pan_speed_radps * dt_s
-    head = float(np.clip(head_target, head_pan - step, head_pan + step))
+    head = float(np.clip(head_target, head_from - step, head_from + step))
     limit = robot.head_pan_limit_rad
     return (
         float(np.clip(v, -robot.max_linear_mps, robot.max_linear_mps)),
@@ -381,6 +407,8 @@ def step(
         arrived=arrived,
         target_lost=lost,
         tag=tag,
+        head_command=inputs.head_pan,  # holding still: where the head is
+        last_tick_s=inputs.t_s,
     )
     if inputs.stale and not (arrived or lost):
         out = MixerOutput(
@@ -424,7 +452,8 @@ def step(
     else:
         v, omega, omega_p = 0.0, 0.0, 0.0  # no fresh features: IBVS has nothing to say
     dt = inputs.dt_s if inputs.dt_s is not None else params.period_s
-    head_target = inputs.head_pan + omega_p * dt  # App. F: θ_p += ω_p/hz
+    head_from, head_dt = head_origin(state, inputs, dt, params)
+    head_target = head_from + omega_p * head_dt  # App. F: θ_p += ω_p/hz
     in_search = searching and features is None
     if in_search:
         head_target, turn = _search(inputs, tag, lost_for, machine, params, robot)
@@ -443,7 +472,8 @@ def step(
         )
         v = 0.0 if guarded else v
     if robot is not None:
-        v, omega, head_target = _limited(v, omega, head_target, inputs.head_pan, dt, params, robot)
+        v, omega, head_target = _limited(v, omega, head_target, head_from, head_dt, params, robot)
+    new = replace(new, head_command=head_target)
     entered = machine in SPIRAL_STATES and state.state not in SPIRAL_STATES
     out = MixerOutput(
         v, omega, head_target, machine, mode, False, False, error_px, entered, in_search, guarded

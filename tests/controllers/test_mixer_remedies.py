@@ -1,6 +1,7 @@
 """The default profile's remedies (SPEC §3.5), each alone, on the pure mixer step."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from common.camera import corners_to_features, project, tag_corners_world, world
 from common.odometry import Odometry, base_motion, move_point
 from common.robot import load_robot
 from services.mixer.criteria import (
+    MAX_TICK_GAP,
     PARAMS_FILE,
     Goal,
     MixerInputs,
@@ -129,7 +131,10 @@ def test_tag_lost_while_the_base_turns_sends_the_head_to_the_predicted_bearing()
         move_point((TAG[0], TAG[1]), 0.0, -0.5), ROBOT.head_delta_m, ROBOT.head_pan_limit_rad
     )
     assert predicted > bearing_before + 0.4  # the head must turn left to keep the tag
-    step_limit = ROBOT.head_max_pan_speed_radps * DEFAULT.period_s
+    # the head moves from its last command at its top speed over the time since (0.3 s,
+    # counted up to MAX_TICK_GAP ticks)
+    elapsed = min(0.3, MAX_TICK_GAP * DEFAULT.period_s)
+    step_limit = ROBOT.head_max_pan_speed_radps * elapsed
     assert out.head_target == pytest.approx(min(predicted, step_limit), abs=0.05)
 
 
@@ -269,3 +274,37 @@ def test_the_base_turns_for_a_head_at_its_stop() -> None:
     assert base_turns_for_head(0.1, -0.2, -limit, ROBOT) == pytest.approx((-0.1, 0.0))
     assert base_turns_for_head(0.1, 0.2, -limit, ROBOT) == (0.1, 0.2)  # back from the stop
     assert base_turns_for_head(0.1, -0.2, 0.0, ROBOT) == (0.1, -0.2)  # nowhere near it
+
+
+def run_lagging_head(mixer: MixerParams, lag_ticks: int, ticks: int, omega_p: float) -> float:
+    """Steps the mixer in IBVS mode asking the head for ``omega_p`` while the measured pan is
+    the command of ``lag_ticks`` ticks ago (the transport delay of realtime); the last
+    command sent."""
+    state, sent = MixerState(), [0.0]
+    for k in range(ticks):
+        measured = sent[max(len(sent) - 1 - lag_ticks, 0)]
+        tick = inputs(k * mixer.period_s, head=measured, ibvs=(0.0, 0.0, omega_p))
+        tick = replace(tick, features=S_STAR, tag_visible=True)
+        state, out = step(state, tick, mixer, GOAL, ROBOT)
+        sent.append(out.head_target)
+    return sent[-1]
+
+
+def test_the_head_command_integrates_despite_a_lagging_measurement() -> None:
+    """A head that follows its commands two ticks late still turns at ω_p (1 s ⇒ ω_p·1 s);
+    the seed's "measured + ω_p/hz" turns it at a third of that."""
+    no_remedy = replace(DEFAULT, head_integrates_command=False)
+    assert run_lagging_head(DEFAULT, 2, 101, 0.2) == pytest.approx(0.2, abs=0.005)
+    assert run_lagging_head(no_remedy, 2, 101, 0.2) == pytest.approx(0.2 / 3, abs=0.005)
+
+
+def test_a_head_that_cannot_follow_resyncs_to_the_measured_angle() -> None:
+    """Blocked at 0 (say, on its stop), the command never runs further ahead than
+    head_resync_deg plus a tick's travel."""
+    state = MixerState()
+    for k in range(200):
+        tick = replace(
+            inputs(k * DEFAULT.period_s, ibvs=(0.0, 0.0, 0.25)), features=S_STAR, tag_visible=True
+        )
+        state, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+        assert out.head_target <= math.radians(DEFAULT.head_resync_deg) + 0.25 * DEFAULT.period_s
