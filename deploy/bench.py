@@ -299,9 +299,12 @@ def _drop_n(figures: dict[str, float] | None) -> dict[str, float] | None:
     return None if figures is None else {k: v for k, v in figures.items() if k != "n"}
 
 
-def bench_suite(out: Path) -> float:
+SUITE_JOBS = 2  # each lockstep pipeline keeps about one core busy; this machine has 2
+
+
+def bench_suite(out: Path, jobs: int) -> float:
     start = time.monotonic()
-    run_suite(catalogue(), ["fixed", "prediction"], ["default"], "lockstep", out)
+    run_suite(catalogue(), ["fixed", "prediction"], ["default"], "lockstep", out, jobs=jobs)
     return round(time.monotonic() - start, 1)
 
 
@@ -317,6 +320,13 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
     parser = argparse.ArgumentParser(prog=f"reactive-nav {command}", description=__doc__)
     parser.add_argument("--json", type=Path, help="write the figures here too")
     parser.add_argument("--no-suite", action="store_true", help="skip the suite's wall time")
+    parser.add_argument(
+        "--suite-jobs",
+        type=int,
+        default=SUITE_JOBS,
+        metavar="N",
+        help=f"the suite's runs at a time (default {SUITE_JOBS}: one per core here)",
+    )
     parser.add_argument(
         "--no-pipeline",
         action="store_true",
@@ -335,7 +345,7 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
         if not args.no_pipeline:
             figures.update(bench_pipeline(Path(tmp)))
         if not args.no_suite and not args.no_pipeline:
-            figures["suite_wall_s"] = bench_suite(Path(tmp) / "suite")
+            figures["suite_wall_s"] = bench_suite(Path(tmp) / "suite", args.suite_jobs)
     print(table(figures))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
