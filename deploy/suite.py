@@ -257,7 +257,16 @@ def summary_table(table: dict[str, dict[str, Any]]) -> str:
         "mean_path_efficiency",
         "min_clearance_m",
     )
-    lines = ["  ".join(["profile/criterion".ljust(20), *(k[:14].ljust(14) for k in keys)])]
+    widths = [len(k) for k in keys]
+    lines = ["  ".join(["profile/criterion".ljust(20), *(k for k in keys)])]
     for name, row_ in table.items():
-        lines.append("  ".join([name.ljust(20), *(str(row_[k]).ljust(14) for k in keys)]))
+        cells = (_cell(row_[k]).ljust(w) for k, w in zip(keys, widths, strict=True))
+        lines.append("  ".join([name.ljust(20), *cells]))
     return "\n".join(lines)
+
+
+def _cell(value: Any) -> str:
+    """A figure as it is, a missing one (None) as '-'."""
+    if value is None:
+        return "-"
+    return str(value)
