@@ -17,7 +17,13 @@ from deploy.record import Record
 from sim_bridge.scenario import Scenario
 from sim_bridge.world import obstacle_parts
 
-CONTROLLER_COLOURS = {"ibvs": "tab:blue", "spiral": "tab:orange", "stop": "tab:gray"}
+CONTROLLER_COLOURS = {  # every MixerOutput.controller: a path segment left out is a lie
+    "ibvs": "tab:blue",
+    "spiral": "tab:orange",
+    "search": "tab:purple",
+    "stale": "tab:red",
+    "stop": "tab:gray",
+}
 OBSTACLE_COLOUR = "#8c6d4f"
 MAP_MIN_SPAN_M = 3.0
 MAP_MARGIN_M = 0.3
