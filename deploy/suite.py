@@ -258,7 +258,7 @@ def summary_table(table: dict[str, dict[str, Any]]) -> str:
         "min_clearance_m",
     )
     widths = [len(k) for k in keys]
-    lines = ["  ".join(["profile/criterion".ljust(20), *(k for k in keys)])]
+    lines = ["  ".join(["profile/criterion".ljust(20), *keys])]
     for name, row_ in table.items():
         cells = (_cell(row_[k]).ljust(w) for k, w in zip(keys, widths, strict=True))
         lines.append("  ".join([name.ljust(20), *cells]))

@@ -327,9 +327,12 @@ def head_origin(
     time since the last tick, back to the measured angle when the head could not follow
     (further than ``head_resync_deg``: on its stop, blocked)."""
     command = state.head_command
-    if not params.head_integrates_command or command is None or state.last_tick_s is None:
-        return inputs.head_pan, dt_s
-    if abs(command - inputs.head_pan) > math.radians(params.head_resync_deg):
+    if (
+        not params.head_integrates_command
+        or command is None
+        or state.last_tick_s is None
+        or abs(command - inputs.head_pan) > math.radians(params.head_resync_deg)
+    ):
         return inputs.head_pan, dt_s
     elapsed = min(max(inputs.t_s - state.last_tick_s, 0.0), MAX_TICK_GAP * dt_s)
     return command, elapsed
