@@ -21,10 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
+from common.camera import depth_from_tag
 from common.odometry import Odometry
 from common.params import ParamError, positive
 from common.robot import Robot
 from common.topics import MODE_IBVS, MODE_SPIRAL
+from services.mixer.approach import (
+    GoalEstimate,
+    PostureGains,
+    at_goal,
+    posture_command,
+    update_goal,
+)
 from services.mixer.guard import forward_blocked, in_corridor
 from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 
@@ -65,6 +73,15 @@ class MixerParams:
     head_limit_to_base: bool
     head_integrates_command: bool
     head_resync_deg: float
+    pose_approach: bool
+    pose_approach_after_s: float
+    pose_gain_rho: float
+    pose_gain_alpha: float
+    pose_gain_beta: float
+    pose_handoff_m: float
+    pose_handoff_deg: float
+    leave_aligned_deg: float
+    leave_lookahead_m: float
     corridor_margin_m: float
     guard: bool
     guard_margin_m: float
@@ -93,6 +110,10 @@ class MixerParams:
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
 
+    @property
+    def posture_gains(self) -> PostureGains:
+        return PostureGains(self.pose_gain_rho, self.pose_gain_alpha, self.pose_gain_beta)
+
 
 @dataclass(frozen=True)
 class Goal:
@@ -104,6 +125,11 @@ class Goal:
     f_px: float
     alpha_star_rad: float
     tag_size_m: float
+
+    @property
+    def standoff_m(self) -> float:
+        """The camera-to-tag distance at the goal, from s*."""
+        return depth_from_tag(self.s_star, self.tag_size_m)
 
 
 @dataclass(frozen=True)
@@ -140,6 +166,9 @@ class MixerState:
     tag: TagEstimate = field(default_factory=TagEstimate)
     head_command: float | None = None  # the last head target sent (rad)
     last_tick_s: float | None = None
+    pinned_since_s: float | None = None  # the head on its stop in an IBVS state since
+    goal_pose: GoalEstimate | None = None  # where the base should end, from the tag
+    approaching: bool = False  # on the pose approach's leg
 
 
 @dataclass(frozen=True)
@@ -270,6 +299,68 @@ def base_turns_for_head(
     if abs(head_pan) >= limit and omega_p * head_pan > 0:
         return omega + omega_p, 0.0
     return omega, omega_p
+
+
+def leave_towards_goal(
+    inputs: MixerInputs, goal_pose: GoalEstimate | None, params: MixerParams, robot: Robot
+) -> bool:
+    """On the circle (state 2), whether to leave for the goal pose: the base heads at the goal
+    within ``leave_aligned_deg`` and the corridor to it (``leave_lookahead_m`` at most) holds
+    no laser return. The thesis' 2→3 needs the head lined up with the base and the tag in view
+    then: where the tag is seen edge-on from that heading it is never detected, and the robot
+    goes round and round (7 of 100 rooms)."""
+    if params.leave_aligned_deg <= 0 or goal_pose is None:
+        return False
+    x, y, _ = goal_pose.pose
+    if abs(math.atan2(y, x)) >= math.radians(params.leave_aligned_deg):
+        return False
+    length = min(math.hypot(x, y), params.leave_lookahead_m)
+    half_width = robot.footprint_radius_m + params.corridor_margin_m
+    px, py = inputs.points[:, 0], inputs.points[:, 1]
+    return not bool(np.any((px > 0) & (px < length) & (np.abs(py) < half_width)))
+
+
+def pose_approach(
+    state: MixerState,
+    inputs: MixerInputs,
+    features: np.ndarray | None,
+    tag: TagEstimate,
+    goal_pose: GoalEstimate | None,
+    machine: int,
+    leaving: bool,
+    params: MixerParams,
+    robot: Robot | None,
+) -> tuple[float | None, bool, tuple[float, float, float] | None]:
+    """(pinned since, approaching, (v, ω, head target) or None): the pose approach
+    (``pose_approach``, :mod:`services.mixer.approach`). It starts when, in an IBVS state with
+    the tag in view, the head has been on its stop for ``pose_approach_after_s``, or when the
+    circle is left for the goal (``leaving``); it drives to the goal pose placed from the
+    latest detection and carried by odometry since, the head on the tag's estimate, and gives
+    the image back to IBVS within ``pose_handoff_m`` and ``pose_handoff_deg`` of it. A spiral
+    state ends it."""
+    if (
+        not params.pose_approach
+        or robot is None
+        or machine in SPIRAL_STATES
+        or goal_pose is None
+        or inputs.odometry is None
+    ):
+        return None, False, None
+    limit = robot.head_pan_limit_rad
+    since = None
+    if features is not None and abs(inputs.head_pan) >= limit - HEAD_LIMIT_MARGIN_RAD:
+        since = inputs.t_s if state.pinned_since_s is None else state.pinned_since_s
+    started = since is not None and inputs.t_s - since >= params.pose_approach_after_s
+    if not (state.approaching or started or leaving):
+        return since, False, None
+    handoff = math.radians(params.pose_handoff_deg)
+    if at_goal(goal_pose.pose, params.pose_handoff_m, handoff):
+        return None, False, None
+    v, omega = posture_command(goal_pose.pose, params.posture_gains)
+    head = (
+        inputs.head_pan if tag.point is None else pan_towards(tag.point, robot.head_delta_m, limit)
+    )
+    return since, True, (v, omega, head)
 
 
 def _leave_when_clear(
@@ -442,7 +533,35 @@ def step(
         return new, out
     machine = next_state(state.state, inputs, ibvs or (0.0, 0.0, 0.0), params, goal, robot)
     machine, clear_since = _leave_when_clear(machine, state, inputs, params)
-    new = replace(new, state=machine, clear_since_s=clear_since)
+    goal_pose = state.goal_pose
+    if params.pose_approach and robot is not None and inputs.odometry is not None:
+        goal_pose = update_goal(
+            goal_pose,
+            inputs.odometry,
+            features,
+            inputs.head_pan,
+            goal.tag_size_m,
+            goal.standoff_m,
+            robot,
+        )
+    leaving = (
+        machine == 2
+        and params.pose_approach
+        and robot is not None
+        and leave_towards_goal(inputs, goal_pose, params, robot)
+    )
+    machine = 3 if leaving else machine
+    pinned_since, approaching, approach = pose_approach(
+        state, inputs, features, tag, goal_pose, machine, leaving, params, robot
+    )
+    new = replace(
+        new,
+        state=machine,
+        clear_since_s=clear_since,
+        pinned_since_s=pinned_since,
+        goal_pose=goal_pose,
+        approaching=approaching,
+    )
     mode = _mode(machine)
     if mode == MODE_SPIRAL:
         v, omega, omega_p = (
@@ -457,7 +576,9 @@ def step(
     dt = inputs.dt_s if inputs.dt_s is not None else params.period_s
     head_from, head_dt = head_origin(state, inputs, dt, params)
     head_target = head_from + omega_p * head_dt  # App. F: θ_p += ω_p/hz
-    in_search = searching and features is None
+    if approach is not None:
+        v, omega, head_target = approach
+    in_search = searching and features is None and approach is None
     if in_search:
         head_target, turn = _search(inputs, tag, lost_for, machine, params, robot)
         if turn is not None:

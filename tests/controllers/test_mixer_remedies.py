@@ -7,9 +7,23 @@ import numpy as np
 import pytest
 
 from common import params
-from common.camera import corners_to_features, project, tag_corners_world, world_to_camera
+from common.camera import (
+    corners_to_features,
+    goal_camera_pose,
+    project,
+    tag_corners_world,
+    world_to_camera,
+)
 from common.odometry import Odometry, base_motion, move_point
 from common.robot import load_robot
+from services.mixer.approach import (
+    GoalEstimate,
+    PostureGains,
+    at_goal,
+    carry_pose,
+    goal_in_robot_frame,
+    posture_command,
+)
 from services.mixer.criteria import (
     MAX_TICK_GAP,
     PARAMS_FILE,
@@ -308,3 +322,117 @@ def test_a_head_that_cannot_follow_resyncs_to_the_measured_angle() -> None:
         )
         state, out = step(state, tick, DEFAULT, GOAL, ROBOT)
         assert out.head_target <= math.radians(DEFAULT.head_resync_deg) + 0.25 * DEFAULT.period_s
+
+
+def goal_seen_from(x: float, y: float, heading: float) -> tuple[float, float, float]:
+    """The goal base pose (the camera GOAL.standoff_m in front of TAG) in the frame of a robot
+    at (x, y, heading)."""
+    camera = goal_camera_pose(TAG, TAG_YAW, GOAL.standoff_m, ROBOT.camera_z_m)
+    d = ROBOT.head_delta_m
+    gx, gy = camera[0] - d * math.cos(camera[3]), camera[1] - d * math.sin(camera[3])
+    c, s = math.cos(heading), math.sin(heading)
+    dx, dy = gx - x, gy - y
+    return c * dx + s * dy, -s * dx + c * dy, math.remainder(camera[3] - heading, math.tau)
+
+
+@pytest.mark.parametrize(
+    "pose",
+    [(0.0, 0.0, 0.0, 0.2), (1.0, -1.0, 1.2, -0.9), (2.5, 0.3, 0.8, -1.3), (3.5, 2.5, 0.0, -1.3)],
+)
+def test_the_goal_pose_is_placed_from_the_tags_corners(pose) -> None:
+    x, y, heading, pan = pose
+    placed = goal_in_robot_frame(
+        features_from(x, y, heading, pan), pan, TAG_SIZE, GOAL.standoff_m, ROBOT.head_delta_m
+    )
+    assert placed == pytest.approx(goal_seen_from(x, y, heading), abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    "goal", [(1.0, 0.0, 0.0), (0.2, 0.8, -1.6), (-0.5, 0.3, 0.5), (0.3, -0.7, 1.5), (-1, -1, 3.0)]
+)
+def test_the_posture_law_brings_a_unicycle_to_the_goal_forward_only(goal) -> None:
+    gains, dt = (
+        PostureGains(DEFAULT.pose_gain_rho, DEFAULT.pose_gain_alpha, DEFAULT.pose_gain_beta),
+        0.01,
+    )
+    handoff = (DEFAULT.pose_handoff_m, math.radians(DEFAULT.pose_handoff_deg))
+    target = goal
+    for _ in range(int(60 / dt)):
+        if at_goal(target, *handoff):
+            return
+        v, omega = posture_command(target, gains)
+        assert v >= 0.0
+        v = min(v, ROBOT.max_linear_mps)
+        omega = float(np.clip(omega, -ROBOT.max_angular_radps, ROBOT.max_angular_radps))
+        target = carry_pose(target, v * dt, omega * dt)
+    pytest.fail(f"not at the goal after 60 s: {target}")
+
+
+def limited(v: float, omega: float) -> tuple[float, float]:
+    return (
+        float(np.clip(v, -ROBOT.max_linear_mps, ROBOT.max_linear_mps)),
+        float(np.clip(omega, -ROBOT.max_angular_radps, ROBOT.max_angular_radps)),
+    )
+
+
+def test_a_head_pinned_on_its_stop_starts_the_pose_approach_which_survives_losing_the_tag() -> None:
+    """Beside the tag, the head on its stop: IBVS drives for pose_approach_after_s, then the
+    posture law towards the goal placed from the corners; once the tag is out of view the leg
+    goes on towards the goal carried by odometry, with no search."""
+    pan, odometry = -ROBOT.head_pan_limit_rad, Odometry(0.0, 0.0)
+    seen = features_from(3.5, 2.5, 0.0, pan)
+    ibvs = (0.05, 0.0, -0.1)
+    tick = replace(inputs(0.0, head=pan, ibvs=ibvs, features=seen, visible=True), odometry=odometry)
+    state, out = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
+    assert out.v == pytest.approx(0.05)  # IBVS's, until the head has been pinned long enough
+    tick = replace(tick, t_s=DEFAULT.pose_approach_after_s)
+    state, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+    goal = goal_in_robot_frame(seen, pan, TAG_SIZE, GOAL.standoff_m, ROBOT.head_delta_m)
+    assert (out.v, out.omega) == pytest.approx(
+        limited(*posture_command(goal, DEFAULT.posture_gains))
+    )
+    assert out.v != pytest.approx(0.05)
+    moved = wheels_for(0.2, 0.3, odometry)
+    lost = replace(tick, t_s=tick.t_s + 0.5, features=None, tag_visible=False, odometry=moved)
+    state, out = step(state, lost, DEFAULT, GOAL, ROBOT)
+    assert not out.searching
+    carried = carry_pose(goal, 0.2, 0.3)
+    assert (out.v, out.omega) == pytest.approx(
+        limited(*posture_command(carried, DEFAULT.posture_gains))
+    )
+    _, thesis_out = step(MixerState(), tick, THESIS, GOAL, ROBOT)
+    assert thesis_out.v == pytest.approx(0.05)  # the thesis profile has no pose approach
+
+
+def test_the_pose_approach_gives_the_image_back_to_ibvs_at_the_goal() -> None:
+    camera = goal_camera_pose(TAG, TAG_YAW, GOAL.standoff_m, ROBOT.camera_z_m)
+    d = ROBOT.head_delta_m
+    x, y = camera[0] - d * math.cos(camera[3]), camera[1] - d * math.sin(camera[3])
+    seen = features_from(x, y, camera[3], 0.0)  # the robot on the goal pose, the head straight
+    odometry = Odometry(0.0, 0.0)
+    state = MixerState(goal_pose=GoalEstimate((0.5, 0.0, 0.0), odometry), approaching=True)
+    tick = replace(
+        inputs(0.0, ibvs=(0.01, 0.02, 0.0), features=seen, visible=True), odometry=odometry
+    )
+    state, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+    assert not state.approaching
+    assert (out.v, out.omega) == pytest.approx((0.01, 0.02))
+
+
+def test_the_circle_is_left_for_the_goal_when_the_base_heads_at_it_down_a_clear_corridor() -> None:
+    """State 2, the tag out of view: the goal known from an earlier detection lies straight
+    ahead. With nothing in the corridor the mixer leaves for it (state 3, the pose approach);
+    with a return 1 m ahead in it, or in the thesis profile, it stays on the circle."""
+    odometry = Odometry(0.0, 0.0)
+    state = MixerState(state=2, goal_pose=GoalEstimate((3.0, 0.05, 0.5), odometry))
+    tick = replace(inputs(0.0, (0.75, math.pi / 2), 1, head=0.5), odometry=odometry)
+    left, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+    assert (out.state, left.approaching) == (3, True)
+    assert (out.v, out.omega) == pytest.approx(
+        limited(*posture_command((3.0, 0.05, 0.5), DEFAULT.posture_gains))
+    )
+    blocked = replace(tick, points=np.array([[1.0, 0.1], [0.0, 0.75]]))
+    assert step(state, blocked, DEFAULT, GOAL, ROBOT)[1].state == 2
+    aside = replace(state, goal_pose=GoalEstimate((3.0, 1.0, 0.5), odometry))
+    assert step(aside, tick, DEFAULT, GOAL, ROBOT)[1].state == 2
+    assert step(state, tick, THESIS, GOAL, ROBOT)[1].state == 2

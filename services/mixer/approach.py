@@ -1,0 +1,128 @@
+"""The pose approach: a position-based leg for when IBVS stalls with the head on its stop.
+Pure, no I/O.
+
+IBVS of (v, ω, ω_p) settles where the image error lies along what the three cannot move
+together: with the head pinned at ±75° the base's forward motion is mostly sideways for the
+camera, and IBVS brings every command to zero with the tag 15-150 px off (100 rooms, seed 1:
+11 of the 23 failures). The way out is the switch of Gans and Hutchinson's hybrid visual
+servoing: go to the goal pose by its position, then give the image back to IBVS. The goal
+pose comes from the same four corners: each vertical side's length gives its depth (it is not
+foreshortened by the tag's yaw), so the two sides place the tag's centre and its normal; the
+goal is ``standoff`` along that normal. A unicycle's posture law (Astolfi's polar
+coordinates) drives the base there, forward only, while the head keeps to the tag; where the
+tag leaves the head's reach on the way, the goal is carried along by the wheels' odometry.
+
+Frames as in :mod:`services.mixer.tracking`: robot x forward, y left; the camera's optical
+centre on the pan axis, ``delta_m`` ahead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.odometry import Odometry, base_motion, move_point
+from common.robot import Robot
+
+
+@dataclass(frozen=True)
+class PostureGains:
+    """Astolfi's law ``v = k_ρ·ρ·cos α``, ``ω = k_α·α + k_β·β``; locally stable for
+    ``k_ρ > 0``, ``k_β < 0``, ``k_α > k_ρ``."""
+
+    rho: float
+    alpha: float
+    beta: float
+
+
+def _wrap(angle: float) -> float:
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def tag_pose_in_camera(features: np.ndarray, tag_size_m: float) -> tuple[float, float, float]:
+    """The tag's centre (forward, left) and the direction (rad) of its printed face's normal,
+    in the camera's heading frame, from its 8 features (App. C: per corner row, col = -x/z;
+    the corners top-left, top-right, bottom-right, bottom-left)."""
+    c = np.asarray(features, float).reshape(4, 2)
+    sides = []
+    for top, bottom in ((0, 3), (1, 2)):  # the viewer's left side, then the right
+        depth = tag_size_m / abs(c[bottom, 0] - c[top, 0])
+        sides.append((depth, depth * (c[top, 1] + c[bottom, 1]) / 2))
+    (fl, ll), (fr, lr) = sides
+    right = (fr - fl, lr - ll)  # the viewer's right; the normal is it turned clockwise
+    return (fl + fr) / 2, (ll + lr) / 2, math.atan2(-right[0], right[1])
+
+
+def goal_in_robot_frame(
+    features: np.ndarray, head_pan: float, tag_size_m: float, standoff_m: float, delta_m: float
+) -> tuple[float, float, float]:
+    """The goal base pose (x, y, heading) in the robot frame: the camera ``standoff_m`` in
+    front of the tag along its normal, facing it, the head straight."""
+    forward, left, normal = tag_pose_in_camera(features, tag_size_m)
+    cx = forward + standoff_m * math.cos(normal)
+    cy = left + standoff_m * math.sin(normal)
+    heading = normal + math.pi
+    c, s = math.cos(head_pan), math.sin(head_pan)
+    x, y = delta_m + cx * c - cy * s, cx * s + cy * c  # camera heading frame → robot frame
+    goal_heading = _wrap(heading + head_pan)
+    return (
+        x - delta_m * math.cos(goal_heading),
+        y - delta_m * math.sin(goal_heading),
+        goal_heading,
+    )
+
+
+def carry_pose(
+    pose: tuple[float, float, float], forward_m: float, turn_rad: float
+) -> tuple[float, float, float]:
+    """A fixed pose's coordinates in the robot frame after the base moved ``forward_m`` along
+    an arc turning by ``turn_rad``: the goal followed by odometry while the tag is out of
+    view (the posture law may turn the base away from it on the way)."""
+    x, y = move_point(pose[:2], forward_m, turn_rad)
+    return x, y, _wrap(pose[2] - turn_rad)
+
+
+@dataclass(frozen=True)
+class GoalEstimate:
+    """The goal base pose in the robot frame and the wheel angles it refers to."""
+
+    pose: tuple[float, float, float]
+    odometry: Odometry
+
+
+def update_goal(
+    estimate: GoalEstimate | None,
+    odometry: Odometry,
+    features: np.ndarray | None,
+    head_pan: float,
+    tag_size_m: float,
+    standoff_m: float,
+    robot: Robot,
+) -> GoalEstimate | None:
+    """The goal placed anew from fresh ``features``; otherwise the last one carried along the
+    base's motion since; None before the tag was ever seen."""
+    if features is not None:
+        pose = goal_in_robot_frame(features, head_pan, tag_size_m, standoff_m, robot.head_delta_m)
+        return GoalEstimate(pose, odometry)
+    if estimate is None:
+        return None
+    moved = base_motion(estimate.odometry, odometry, robot)
+    return GoalEstimate(carry_pose(estimate.pose, *moved), odometry)
+
+
+def posture_command(goal: tuple[float, float, float], gains: PostureGains) -> tuple[float, float]:
+    """(v, ω) towards ``goal`` (robot frame), forward only: ``v`` falls with ``cos α`` and
+    is zero while the goal is behind, where the base turns towards it in place."""
+    x, y, heading = goal
+    rho = math.hypot(x, y)
+    alpha = math.atan2(y, x)
+    beta = _wrap(heading - alpha)
+    v = max(gains.rho * rho * math.cos(alpha), 0.0)
+    return v, gains.alpha * alpha + gains.beta * beta
+
+
+def at_goal(goal: tuple[float, float, float], distance_m: float, heading_rad: float) -> bool:
+    """Whether the base is within ``distance_m`` and ``heading_rad`` of ``goal``."""
+    return math.hypot(goal[0], goal[1]) < distance_m and abs(goal[2]) < heading_rad
