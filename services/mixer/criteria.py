@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,7 @@ from services.mixer.approach import (
     posture_command,
     update_goal,
 )
-from services.mixer.guard import forward_blocked, in_corridor
+from services.mixer.guard import corridor_clear, forward_blocked, in_corridor
 from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
@@ -126,7 +127,7 @@ class Goal:
     alpha_star_rad: float
     tag_size_m: float
 
-    @property
+    @cached_property
     def standoff_m(self) -> float:
         """The camera-to-tag distance at the goal, from s*."""
         return depth_from_tag(self.s_star, self.tag_size_m)
@@ -316,8 +317,7 @@ def leave_towards_goal(
         return False
     length = min(math.hypot(x, y), params.leave_lookahead_m)
     half_width = robot.footprint_radius_m + params.corridor_margin_m
-    px, py = inputs.points[:, 0], inputs.points[:, 1]
-    return not bool(np.any((px > 0) & (px < length) & (np.abs(py) < half_width)))
+    return corridor_clear(inputs.points, half_width, length)
 
 
 def pose_approach(

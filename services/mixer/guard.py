@@ -75,3 +75,11 @@ def in_corridor(d: float, theta: float, half_width_m: float, length_m: float) ->
         return False
     x, y = d * math.cos(theta), d * math.sin(theta)
     return x > 0 and abs(y) < half_width_m and d < length_m
+
+
+def corridor_clear(points: np.ndarray, half_width_m: float, length_m: float) -> bool:
+    """Whether no return of ``points`` (N, 2, robot frame) lies in the corridor ahead: within
+    ``half_width_m`` of the heading line, in front of the base and less than ``length_m``
+    forward."""
+    x, y = points[:, 0], points[:, 1]
+    return not bool(np.any((x > 0) & (x < length_m) & (np.abs(y) < half_width_m)))
