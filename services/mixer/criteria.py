@@ -34,7 +34,7 @@ from services.mixer.approach import (
     posture_command,
     update_goal,
 )
-from services.mixer.guard import corridor_clear, forward_blocked, in_corridor
+from services.mixer.guard import corridor_clear, forward_blocked, in_corridor, way_clear
 from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
@@ -83,6 +83,9 @@ class MixerParams:
     pose_handoff_deg: float
     leave_aligned_deg: float
     leave_lookahead_m: float
+    spiral_only_before_goal: bool
+    way_half_width_m: float
+    spiral_needs_forward: bool
     corridor_margin_m: float
     guard: bool
     guard_margin_m: float
@@ -252,6 +255,33 @@ def obstacle_closing(
     return math.hypot(x1, y1) < min(d, params.ibvs_min_distance_m)
 
 
+def out_of_the_way(
+    inputs: MixerInputs, goal_pose: GoalEstimate | None, params: MixerParams
+) -> bool:
+    """Whether no obstacle stands between the robot and the goal pose, so that an IBVS state
+    has no reason to go round one (``spiral_only_before_goal``): O_s no nearer than the goal,
+    or no laser return on the straight way to it, ``way_half_width_m`` either side. Without
+    it, by a goal 0.5-1 m from an obstacle IBVS brought the robot near, the spiral took it
+    round the whole cluster back to the same place, and again (6 of the 100 rooms' failures),
+    and an obstacle passed well aside sent the robot round it until the tag was lost (1).
+    That width is over half the widest table: the laser sees only a table's legs, and a way
+    between two of them may run under its top. The guard stays the last resort."""
+    d = inputs.center[0]
+    if not params.spiral_only_before_goal or goal_pose is None or not math.isfinite(d):
+        return False
+    x, y, _ = goal_pose.pose
+    if d >= math.hypot(x, y):
+        return True
+    return params.way_half_width_m > 0 and way_clear(inputs.points, (x, y), params.way_half_width_m)
+
+
+def stands_still(ibvs_cmd: tuple[float, float, float], params: MixerParams) -> bool:
+    """Whether IBVS drives no forward motion, when ``spiral_needs_forward``: then no obstacle
+    comes nearer, though the rounding of a pure turn can make the prediction criterion say so;
+    the search's turn in place entered the spiral each time it faced the obstacle (2 rooms)."""
+    return params.spiral_needs_forward and ibvs_cmd[0] <= 0
+
+
 def next_state(
     state: int,
     inputs: MixerInputs,
@@ -259,14 +289,21 @@ def next_state(
     params: MixerParams,
     goal: Goal,
     robot: Robot | None = None,
+    goal_pose: GoalEstimate | None = None,
 ) -> int:
     """One transition of the chosen criterion (App. F ``commandsMixer`` and
     ``commandsMixerComplex2``). Comparisons with a NaN distance are false, so no transition
     fires on a missing centre, as in the seed. With a ``robot``, an IBVS state also goes back
-    to the spiral when an obstacle comes near and nearer (``ibvs_safety_m``)."""
+    to the spiral when an obstacle comes near and nearer (``ibvs_safety_m``); with a
+    ``goal_pose``, an IBVS state enters the spiral only for an obstacle in the way to the goal
+    (:func:`out_of_the_way`), and only while IBVS drives forward (:func:`stands_still`)."""
     d, theta = inputs.center
     if params.criterion == "prediction" and inputs.n_obstacles == 0:
         return 0
+    if state in (0, 3) and (
+        stands_still(ibvs_cmd, params) or out_of_the_way(inputs, goal_pose, params)
+    ):
+        return 0 if state == 0 or d > _exit_m(params) else 3
     if state in (0, 3) and robot is not None and obstacle_closing(inputs, ibvs_cmd, params, robot):
         return 1
     if state == 0:
@@ -285,8 +322,12 @@ def next_state(
         aligned = abs(inputs.head_pan) < math.radians(params.head_aligned_tol_deg)
         seen = inputs.tag_visible or not params.fresh_features_only
         return 3 if aligned and seen else 2
-    exit_m = params.fixed_exit_m if params.criterion == "fixed" else params.prediction_exit_m
-    return 0 if d > exit_m else 3
+    return 0 if d > _exit_m(params) else 3
+
+
+def _exit_m(params: MixerParams) -> float:
+    """δ_s of state 3's exit (3→0 beyond it), by criterion."""
+    return params.fixed_exit_m if params.criterion == "fixed" else params.prediction_exit_m
 
 
 def base_turns_for_head(
@@ -452,6 +493,19 @@ def _limited(
     )
 
 
+def _driving(
+    state: MixerState,
+    ibvs: tuple[float, float, float] | None,
+    goal_pose: GoalEstimate | None,
+    params: MixerParams,
+) -> tuple[float, float, float]:
+    """The IBVS state's command that the transitions judge: the pose approach's while its leg
+    runs, else IBVS's (zero without fresh features)."""
+    if state.approaching and goal_pose is not None:
+        return (*posture_command(goal_pose.pose, params.posture_gains), 0.0)
+    return ibvs or (0.0, 0.0, 0.0)
+
+
 def step(
     state: MixerState,
     inputs: MixerInputs,
@@ -531,8 +585,6 @@ def step(
             False,
         )
         return new, out
-    machine = next_state(state.state, inputs, ibvs or (0.0, 0.0, 0.0), params, goal, robot)
-    machine, clear_since = _leave_when_clear(machine, state, inputs, params)
     goal_pose = state.goal_pose
     if params.pose_approach and robot is not None and inputs.odometry is not None:
         goal_pose = update_goal(
@@ -544,6 +596,16 @@ def step(
             goal.standoff_m,
             robot,
         )
+    machine = next_state(
+        state.state,
+        inputs,
+        _driving(state, ibvs, goal_pose, params),
+        params,
+        goal,
+        robot,
+        goal_pose,
+    )
+    machine, clear_since = _leave_when_clear(machine, state, inputs, params)
     leaving = (
         machine == 2
         and params.pose_approach

@@ -77,9 +77,19 @@ def in_corridor(d: float, theta: float, half_width_m: float, length_m: float) ->
     return x > 0 and abs(y) < half_width_m and d < length_m
 
 
+def way_clear(points: np.ndarray, end: tuple[float, float], half_width_m: float) -> bool:
+    """Whether no return of ``points`` (N, 2, robot frame) lies on the straight way from the
+    base centre to ``end``: within ``half_width_m`` of that segment's line, between its ends."""
+    length = math.hypot(*end)
+    if length == 0 or len(points) == 0:
+        return True
+    ux, uy = end[0] / length, end[1] / length
+    along = points[:, 0] * ux + points[:, 1] * uy
+    beside = points[:, 1] * ux - points[:, 0] * uy
+    return not bool(np.any((along > 0) & (along < length) & (np.abs(beside) < half_width_m)))
+
+
 def corridor_clear(points: np.ndarray, half_width_m: float, length_m: float) -> bool:
-    """Whether no return of ``points`` (N, 2, robot frame) lies in the corridor ahead: within
-    ``half_width_m`` of the heading line, in front of the base and less than ``length_m``
-    forward."""
-    x, y = points[:, 0], points[:, 1]
-    return not bool(np.any((x > 0) & (x < length_m) & (np.abs(y) < half_width_m)))
+    """Whether no return of ``points`` lies in the corridor ahead: within ``half_width_m`` of
+    the heading line, in front of the base and less than ``length_m`` forward."""
+    return way_clear(points, (length_m, 0.0), half_width_m)

@@ -35,7 +35,7 @@ from services.mixer.criteria import (
     next_state,
     step,
 )
-from services.mixer.guard import forward_blocked, scan_points
+from services.mixer.guard import forward_blocked, scan_points, way_clear
 from services.mixer.tracking import (
     TagEstimate,
     pan_towards,
@@ -436,3 +436,66 @@ def test_the_circle_is_left_for_the_goal_when_the_base_heads_at_it_down_a_clear_
     aside = replace(state, goal_pose=GoalEstimate((3.0, 1.0, 0.5), odometry))
     assert step(aside, tick, DEFAULT, GOAL, ROBOT)[1].state == 2
     assert step(state, tick, THESIS, GOAL, ROBOT)[1].state == 2
+
+
+def post_points(x: float, y: float, radius: float = 0.1) -> np.ndarray:
+    """A post at (x, y) as laser returns: its near half circle."""
+    angles = np.linspace(math.pi / 2, 3 * math.pi / 2, 9)
+    return np.column_stack([x + radius * np.cos(angles), y + radius * np.sin(angles)])
+
+
+def test_an_ibvs_state_enters_the_spiral_only_for_an_obstacle_in_the_way_to_the_goal() -> None:
+    prediction = params.replace(DEFAULT, criterion="prediction")
+    post = post_points(0.6, 0.1)
+    near = inputs(center=(0.5, 0.1), n=1, points=post)  # within ibvs_safety_m, ahead, nearer
+    home = Odometry(0.0, 0.0)
+    behind_it = GoalEstimate((1.5, 0.0, 0.0), home)  # the post between the robot and the goal
+    before_it = GoalEstimate((0.4, 0.1, 0.0), home)  # the goal this side of the post
+    aside = GoalEstimate((-0.5, -2.5, 0.0), home)  # the way to the goal leads off, right
+    for mixer in (DEFAULT, prediction):
+        for machine in (0, 3):
+            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, behind_it) == 1
+            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, before_it) != 1
+            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, aside) != 1
+            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT) == 1
+    thesis = params.replace(THESIS, criterion="prediction")
+    assert next_state(0, near, (0.3, 0, 0), thesis, GOAL, ROBOT, before_it) == 1
+
+
+def test_table_legs_either_side_of_the_way_keep_it_blocked() -> None:
+    """A 1.6 m table across the way, seen as its legs only (0.74 m either side): the way
+    under its top is not clear, so the spiral still takes the robot round it."""
+    legs = np.vstack([post_points(x, y, 0.03) for x in (1.0, 1.88) for y in (-0.74, 0.74)])
+    near = inputs(center=(1.2, -0.66), n=1, points=legs)
+    goal = GoalEstimate((3.5, 0.0, 0.0), Odometry(0.0, 0.0))
+    prediction = params.replace(DEFAULT, criterion="prediction")
+    assert next_state(0, near, (0.3, 0, 0), prediction, GOAL, ROBOT, goal) == 1
+    assert way_clear(legs, (3.5, 0.0), 0.5)  # what a footprint-wide way would say
+
+
+def test_turning_in_place_enters_no_spiral() -> None:
+    prediction = params.replace(DEFAULT, criterion="prediction")
+    ahead = inputs(center=(0.5, 0.0), n=1, points=post_points(0.6, 0.0))
+    for mixer in (DEFAULT, prediction):
+        assert next_state(0, ahead, (0.0, 0.4, 0), mixer, GOAL, ROBOT) == 0
+        assert next_state(0, ahead, (0.2, 0.4, 0), mixer, GOAL, ROBOT) == 1
+    thesis = params.replace(THESIS, criterion="prediction")
+    assert next_state(0, ahead, (0.0, 0.4, 0), thesis, GOAL, ROBOT) == 0  # d(t_s) = d: literal
+    searching = inputs(center=(0.5, 0.0), n=1, ibvs=(math.nan,) * 3, points=post_points(0.6, 0.0))
+    _, out = step(MixerState(last_seen_s=-20.0), searching, DEFAULT, GOAL, ROBOT)
+    assert out.searching and out.state == 0
+    assert out.v == 0.0 and out.omega != 0.0
+
+
+def test_the_pose_approach_leg_is_judged_on_its_own_command() -> None:
+    """While the leg runs, an obstacle ahead sends the robot to the spiral though IBVS,
+    which is not driving, says stand still."""
+    home = Odometry(0.0, 0.0)
+    goal = GoalEstimate((2.0, 0.0, 0.0), home)
+    ahead = inputs(center=(0.5, 0.0), n=1, ibvs=(0.0, 0.0, 0.0), odometry=home)
+    ahead = replace(ahead, points=post_points(0.6, 0.0))
+    leg = MixerState(state=3, approaching=True, goal_pose=goal, last_seen_s=0.0)
+    _, out = step(leg, ahead, DEFAULT, GOAL, ROBOT)
+    assert out.state == 1
+    _, out = step(replace(leg, approaching=False), ahead, DEFAULT, GOAL, ROBOT)
+    assert out.state == 3
