@@ -83,6 +83,7 @@ class MixerParams:
     pose_handoff_deg: float
     leave_aligned_deg: float
     leave_lookahead_m: float
+    leave_near_m: float
     spiral_only_before_goal: bool
     way_half_width_m: float
     spiral_needs_forward: bool
@@ -350,10 +351,16 @@ def leave_towards_goal(
     within ``leave_aligned_deg`` and the corridor to it (``leave_lookahead_m`` at most) holds
     no laser return. The thesis' 2→3 needs the head lined up with the base and the tag in view
     then: where the tag is seen edge-on from that heading it is never detected, and the robot
-    goes round and round (7 of 100 rooms)."""
-    if params.leave_aligned_deg <= 0 or goal_pose is None:
+    goes round and round (7 of 100 rooms). It also leaves when the circle passes within
+    ``leave_near_m`` of the goal, whatever the heading: a circle past the goal with the tag
+    behind the head's reach went on round the whole cluster."""
+    if goal_pose is None:
         return False
     x, y, _ = goal_pose.pose
+    if math.hypot(x, y) < params.leave_near_m:
+        return True
+    if params.leave_aligned_deg <= 0:
+        return False
     if abs(math.atan2(y, x)) >= math.radians(params.leave_aligned_deg):
         return False
     length = min(math.hypot(x, y), params.leave_lookahead_m)

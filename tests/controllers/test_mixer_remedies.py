@@ -438,6 +438,20 @@ def test_the_circle_is_left_for_the_goal_when_the_base_heads_at_it_down_a_clear_
     assert step(state, tick, THESIS, GOAL, ROBOT)[1].state == 2
 
 
+def test_the_circle_is_left_when_it_passes_by_the_goal() -> None:
+    """State 2 with the goal 0.4 m to the right and behind the heading: leave for it (the
+    pose approach turns in place towards it); 1 m away, or in the thesis profile, stay."""
+    odometry = Odometry(0.0, 0.0)
+    tick = replace(inputs(0.0, (0.75, math.pi / 2), 1, head=0.5), odometry=odometry)
+    by = MixerState(state=2, goal_pose=GoalEstimate((-0.1, -0.38, 0.0), odometry))
+    left, out = step(by, tick, DEFAULT, GOAL, ROBOT)
+    assert (out.state, left.approaching) == (3, True)
+    assert out.v == 0.0 and out.omega < 0
+    far = replace(by, goal_pose=GoalEstimate((-0.3, -0.95, 0.0), odometry))
+    assert step(far, tick, DEFAULT, GOAL, ROBOT)[1].state == 2
+    assert step(by, tick, THESIS, GOAL, ROBOT)[1].state == 2
+
+
 def post_points(x: float, y: float, radius: float = 0.1) -> np.ndarray:
     """A post at (x, y) as laser returns: its near half circle."""
     angles = np.linspace(math.pi / 2, 3 * math.pi / 2, 9)
