@@ -9,8 +9,11 @@ the IBVS command, 1 and 2 the spiral's.
 The default profile adds the remedies of SPEC §3.5, each a parameter the thesis profile turns
 off: act on fresh features only; follow a lost tag with the head from the base's own motion,
 then search for it; leave the spiral when no obstacle is left; enter it by prediction only when
-near; go back to it when an obstacle comes ahead in an IBVS state; keep every command within
-the robot's limits; and a last-resort guard against driving into what the laser sees.
+near; go back to it when an obstacle comes ahead in an IBVS state, but enter it from an IBVS
+state only for an obstacle in the way to the goal pose and only while driving forward; drive to
+the goal pose when IBVS stalls with the head pinned, or when the circle heads at or passes by
+the goal; keep every command within the robot's limits; and a last-resort guard against
+driving into what the laser sees.
 """
 
 from __future__ import annotations
