@@ -286,6 +286,22 @@ def stands_still(ibvs_cmd: tuple[float, float, float], params: MixerParams) -> b
     return params.spiral_needs_forward and ibvs_cmd[0] <= 0
 
 
+def criterion_enters(
+    d: float, theta: float, ibvs_cmd: tuple[float, float, float], params: MixerParams
+) -> bool:
+    """The criterion's own 0→1 test on O_s at (d, θ): nearer than δ_Obs (fixed, Fig. 14), or
+    within ``prediction_max_enter_m``, ahead within the cone and brought nearer by the IBVS
+    command over the horizon (prediction, Fig. 15, eqs. 15-21)."""
+    if params.criterion == "fixed":
+        return d < params.fixed_enter_m
+    if not math.isfinite(d) or d >= params.prediction_max_enter_m:
+        return False
+    x0, y0 = d * math.cos(theta), d * math.sin(theta)
+    x1, y1 = predicted_center(x0, y0, ibvs_cmd[0], ibvs_cmd[1], params.prediction_horizon_s)
+    ahead = abs(math.atan2(y0, x0)) < math.radians(params.prediction_cone_deg)
+    return d > math.hypot(x1, y1) and ahead
+
+
 def next_state(
     state: int,
     inputs: MixerInputs,
@@ -304,21 +320,15 @@ def next_state(
     d, theta = inputs.center
     if params.criterion == "prediction" and inputs.n_obstacles == 0:
         return 0
-    if state in (0, 3) and (
-        stands_still(ibvs_cmd, params) or out_of_the_way(inputs, goal_pose, params)
-    ):
-        return 0 if state == 0 or d > _exit_m(params) else 3
-    if state in (0, 3) and robot is not None and obstacle_closing(inputs, ibvs_cmd, params, robot):
-        return 1
-    if state == 0:
-        if params.criterion == "fixed":
-            return 1 if d < params.fixed_enter_m else 0
-        if not math.isfinite(d) or d >= params.prediction_max_enter_m:
+    if state in (0, 3):
+        closing = robot is not None and obstacle_closing(inputs, ibvs_cmd, params, robot)
+        wants = closing or (state == 0 and criterion_enters(d, theta, ibvs_cmd, params))
+        if wants and not (
+            stands_still(ibvs_cmd, params) or out_of_the_way(inputs, goal_pose, params)
+        ):
+            return 1  # the way to the goal is judged only when an entry is due
+        if state == 0:
             return 0
-        x0, y0 = d * math.cos(theta), d * math.sin(theta)
-        x1, y1 = predicted_center(x0, y0, ibvs_cmd[0], ibvs_cmd[1], params.prediction_horizon_s)
-        ahead = abs(math.atan2(y0, x0)) < math.radians(params.prediction_cone_deg)
-        return 1 if d > math.hypot(x1, y1) and ahead else 0
     if state == 1:
         on_circle = abs(abs(theta) - abs(goal.alpha_star_rad))
         return 2 if on_circle < math.radians(params.on_spiral_tol_deg) else 1
@@ -326,12 +336,8 @@ def next_state(
         aligned = abs(inputs.head_pan) < math.radians(params.head_aligned_tol_deg)
         seen = inputs.tag_visible or not params.fresh_features_only
         return 3 if aligned and seen else 2
-    return 0 if d > _exit_m(params) else 3
-
-
-def _exit_m(params: MixerParams) -> float:
-    """δ_s of state 3's exit (3→0 beyond it), by criterion."""
-    return params.fixed_exit_m if params.criterion == "fixed" else params.prediction_exit_m
+    exit_m = params.fixed_exit_m if params.criterion == "fixed" else params.prediction_exit_m
+    return 0 if d > exit_m else 3
 
 
 def base_turns_for_head(
@@ -360,13 +366,14 @@ def leave_towards_goal(
     if goal_pose is None:
         return False
     x, y, _ = goal_pose.pose
-    if math.hypot(x, y) < params.leave_near_m:
+    distance = math.hypot(x, y)
+    if distance < params.leave_near_m:
         return True
     if params.leave_aligned_deg <= 0:
         return False
     if abs(math.atan2(y, x)) >= math.radians(params.leave_aligned_deg):
         return False
-    length = min(math.hypot(x, y), params.leave_lookahead_m)
+    length = min(distance, params.leave_lookahead_m)
     half_width = robot.footprint_radius_m + params.corridor_margin_m
     return corridor_clear(inputs.points, half_width, length)
 

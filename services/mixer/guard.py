@@ -81,7 +81,7 @@ def way_clear(points: np.ndarray, end: tuple[float, float], half_width_m: float)
     """Whether no return of ``points`` (N, 2, robot frame) lies on the straight way from the
     base centre to ``end``: within ``half_width_m`` of that segment's line, between its ends."""
     length = math.hypot(*end)
-    if length == 0 or len(points) == 0:
+    if length == 0:
         return True
     ux, uy = end[0] / length, end[1] / length
     along = points[:, 0] * ux + points[:, 1] * uy
