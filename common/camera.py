@@ -12,6 +12,14 @@ import math
 
 import numpy as np
 
+# What 8 features (normalised image coordinates, tan of a corner's angle off the axis) can be a
+# tag's image: every value within MAX_FEATURE (a corner within 84° of the optical axis, far
+# wider than any pinhole camera's view: this one's is ±31°), and each vertical side at least
+# MIN_TAG_SIDE long (a thousandth of a pixel at f ≈ 500 px, far below the detector's least tag
+# of a few pixels; shorter, the depth from the tag's size is unbounded, and zero has none).
+MAX_FEATURE = 10.0
+MIN_TAG_SIDE = 1e-6
+
 
 def world_to_camera(points_w: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
     """``points_w`` (N, 3) in the camera frame of a level camera at ``(x, y, z, heading)``."""
@@ -68,10 +76,29 @@ def features_to_corners(
     return np.stack([cx_px - s[:, 1] * f_px, cy_px + s[:, 0] * f_px], axis=1)
 
 
-def depth_from_tag(features: np.ndarray, tag_size_m: float) -> float:
+def tag_features_problem(features: np.ndarray) -> str | None:
+    """Why ``features`` cannot be the image of a tag (corners top-left, top-right,
+    bottom-right, bottom-left): not 8 finite numbers, a value beyond ``MAX_FEATURE``, or a
+    vertical side shorter than ``MIN_TAG_SIDE`` (a degenerate quadrilateral, whose depth the
+    tag's size cannot give); None when they can."""
+    s = np.asarray(features, float)
+    if s.size != 8 or not np.all(np.isfinite(s)):
+        return "expected 8 finite features"
+    if np.max(np.abs(s)) > MAX_FEATURE:
+        return f"expected features within ±{MAX_FEATURE:g} (a corner in front of the camera)"
+    c = s.reshape(4, 2)
+    if min(abs(c[3, 0] - c[0, 0]), abs(c[2, 0] - c[1, 0])) < MIN_TAG_SIDE:
+        return f"a degenerate tag: a vertical side shorter than {MIN_TAG_SIDE:g}"
+    return None
+
+
+def depth_from_tag(features: np.ndarray, tag_size_m: float) -> float | None:
     """The tag's depth (m) from its apparent size: the mean length of its two vertical sides
     in normalised image units is size/z. The tag stands upright and the camera is level, so
-    those sides are not foreshortened by the tag's yaw, as the horizontal ones are."""
+    those sides are not foreshortened by the tag's yaw, as the horizontal ones are. None when
+    the features are no tag's image (:func:`tag_features_problem`): no depth."""
+    if tag_features_problem(features) is not None:
+        return None
     c = np.asarray(features, float).reshape(4, 2)
     right, left = np.linalg.norm(c[2] - c[1]), np.linalg.norm(c[3] - c[0])
     return 2 * tag_size_m / float(right + left)

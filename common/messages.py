@@ -7,20 +7,29 @@ Payloads are msgpack maps whose field names are the ROS message fields (``header
 Deviations from ROS, each so that a derived message carries the stamp of the sensor sample it
 was computed from: ``Twist``, ``Float32MultiArray`` and ``Int32`` carry a ``header``.
 
-Decoding validates types, array lengths and, where a number must be finite, finiteness; any
-failure raises :class:`MessageError` naming the message and the field.
+Decoding validates types, array lengths and, where a number must be finite, finiteness; and
+what the algorithms downstream cannot take, where it is a property of the message: a scan's
+angles must give a bounded beam count matching its ranges, an image must have pixels, a tag's
+features must be a tag's image, a spiral centre must be a point or "no obstacle". Any failure
+raises :class:`MessageError` naming the message and the field, and nothing else escapes.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
 import msgpack
 import numpy as np
 
+from common.camera import tag_features_problem
+
 NS_PER_S = 1_000_000_000
+FULL_TURN_RAD = 2 * math.pi
+ANGLE_TOLERANCE_RAD = 1e-6  # float rounding on a scan's angles (a full turn from -π to π)
+MAX_SCAN_BEAMS = 1_000_000  # the most beams a scan's angles may imply (a LiDAR has thousands)
 
 
 class MessageError(ValueError):
@@ -235,10 +244,40 @@ class Vector3(Message):
         return cls(r.float("x"), r.float("y"), r.float("z"))
 
 
+def tag_features_or_lost(data: np.ndarray) -> str | None:
+    """``NS/ibvs/vf``: a tag's 8 features (:func:`common.camera.tag_features_problem`), or all
+    NaN when the tag is not seen; why not, else None."""
+    if data.size and np.all(np.isnan(data)):
+        return None
+    return tag_features_problem(data)
+
+
+def polar_point_or_none(data: np.ndarray) -> str | None:
+    """``NS/spiral/center``: (d, θ) of O_s, d ≥ 0 and θ within ±π, or d NaN for "no
+    obstacle" (as laser_processing sends it, θ NaN too; its subscribers test d alone, so θ is
+    then not read); why not, else None."""
+    if data.size != 2:
+        return "expected (d, θ)"
+    d, theta = float(data[0]), float(data[1])
+    if math.isnan(d):
+        return None
+    if not (math.isfinite(d) and d >= 0):
+        return f"expected d >= 0, or NaN for no obstacle, got {d}"
+    if not (math.isfinite(theta) and abs(theta) <= math.pi):
+        return f"expected θ within ±π where d is a distance, got {theta}"
+    return None
+
+
 @dataclass(slots=True)
 class Float32MultiArray(Message):
     """std_msgs/Float32MultiArray (no layout; with a header). NaN is allowed unless the topic
-    requires finite data (``finite=True``), since a NaN spiral centre means "no obstacle"."""
+    requires finite data (``finite=True``), since a NaN spiral centre means "no obstacle".
+    A topic's ``content`` names what its values must be (:data:`CONTENTS`)."""
+
+    CONTENTS: ClassVar[dict[str, Callable[[np.ndarray], str | None]]] = {
+        "tag_features": tag_features_or_lost,
+        "polar_point": polar_point_or_none,
+    }
 
     header: Header = field(default_factory=Header)
     data: list[float] = field(default_factory=list)
@@ -247,8 +286,19 @@ class Float32MultiArray(Message):
         return {"header": self.header.to_dict(), "data": [float(v) for v in self.data]}
 
     @classmethod
-    def read(cls, r: _Reader, length: int | None = None, finite: bool = False, **_: Any) -> Self:
-        return cls(_header(r), r.floats("data", length, finite).tolist())
+    def read(
+        cls,
+        r: _Reader,
+        length: int | None = None,
+        finite: bool = False,
+        content: str | None = None,
+        **_: Any,
+    ) -> Self:
+        data = r.floats("data", length, finite)
+        problem = cls.CONTENTS[content](data) if content is not None else None
+        if problem is not None:
+            raise r.fail("data", problem)
+        return cls(_header(r), data.tolist())
 
 
 @dataclass(slots=True)
@@ -314,10 +364,23 @@ class LaserScan(Message):
             range_min=r.float("range_min"),
             range_max=r.float("range_max"),
         )
-        if scan.angle_increment <= 0 or scan.angle_max < scan.angle_min:
+        turn = FULL_TURN_RAD + ANGLE_TOLERANCE_RAD
+        for name in ("angle_min", "angle_max"):
+            if abs(getattr(scan, name)) > turn:
+                raise r.fail(name, f"expected within ±2π, got {getattr(scan, name)}")
+        if not scan.angle_min <= scan.angle_max <= scan.angle_min + turn:
+            raise r.fail("angle_max", "expected angle_min <= angle_max <= angle_min + 2π")
+        if scan.angle_increment <= 0:
+            raise r.fail("angle_increment", f"expected > 0, got {scan.angle_increment}")
+        if not (scan.angle_max - scan.angle_min) / scan.angle_increment < MAX_SCAN_BEAMS:
             raise r.fail(
-                "angle_increment", "expected angle_increment > 0 and angle_max >= angle_min"
+                "angle_increment",
+                f"{scan.angle_increment} implies more than {MAX_SCAN_BEAMS} beams",
             )
+        if scan.range_min < 0:
+            raise r.fail("range_min", f"expected >= 0, got {scan.range_min}")
+        if scan.range_max <= scan.range_min:
+            raise r.fail("range_max", f"expected > range_min = {scan.range_min}")
         scan.ranges = r.f32_binary("ranges", scan.beam_count)
         scan.intensities = r.f32_binary("intensities")
         if scan.intensities.size not in (0, scan.ranges.size):
@@ -365,7 +428,7 @@ class Image(Message):
         encoding = r.str("encoding")
         if encoding not in cls.CHANNELS:
             raise r.fail("encoding", f"expected one of {sorted(cls.CHANNELS)}, got {encoding!r}")
-        height, width = r.int("height", minimum=0), r.int("width", minimum=0)
+        height, width = r.int("height", minimum=1), r.int("width", minimum=1)
         step = r.int("step", minimum=0)
         if step != width * cls.CHANNELS[encoding]:
             raise r.fail("step", f"expected width*channels = {width * cls.CHANNELS[encoding]}")

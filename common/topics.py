@@ -63,10 +63,12 @@ TOPICS: dict[str, Topic] = _topics(
     Topic("cmd_vel", "mobile_base_controller/cmd_vel", Twist),
     Topic("head_command", "head_controller/command", JointTrajectory),
     # detector
-    Topic("vf", "ibvs/vf", Float32MultiArray, {"length": 8}),
+    Topic("vf", "ibvs/vf", Float32MultiArray, {"length": 8, "content": "tag_features"}),
     Topic("tag", "ibvs/tag", TagDetection),
     # laser_processing
-    Topic("spiral_center", "spiral/center", Float32MultiArray, {"length": 2}),
+    Topic(
+        "spiral_center", "spiral/center", Float32MultiArray, {"length": 2, "content": "polar_point"}
+    ),
     Topic("nb_obst", "spiral/nbObst", Int32),
     Topic("viz_obstacle", "viz/obstacle", PointCloud),
     Topic("viz_oc", "viz/oc", Marker),

@@ -61,8 +61,12 @@ def make_detector(params: DetectorParams) -> cv2.aruco.ArucoDetector:
 
 
 def to_gray(pixels: np.ndarray, encoding: str = "rgb8") -> np.ndarray:
+    """The image in grey levels (``pixels`` as they are if already grey, or if empty: OpenCV
+    converts no empty image)."""
     if pixels.ndim == 2:
         return pixels
+    if pixels.size == 0:
+        return np.zeros(pixels.shape[:2], np.uint8)
     code = cv2.COLOR_RGB2GRAY if encoding == "rgb8" else cv2.COLOR_BGR2GRAY
     return cv2.cvtColor(pixels, code)
 
@@ -70,7 +74,9 @@ def to_gray(pixels: np.ndarray, encoding: str = "rgb8") -> np.ndarray:
 def find_tag(detector: cv2.aruco.ArucoDetector, gray: np.ndarray, tag_id: int) -> np.ndarray | None:
     """The (4, 2) corners in pixels of tag ``tag_id`` (any id if -1) as ``cv2.aruco`` finds
     them, ordered top-left, top-right, bottom-right, bottom-left of the printed tag; None when
-    it is not seen."""
+    it is not seen (as in an image without pixels, which OpenCV does not take)."""
+    if gray.size == 0:
+        return None
     corners, ids, _rejected = detector.detectMarkers(gray)
     if ids is None:
         return None

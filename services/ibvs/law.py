@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.camera import depth_from_tag
+from common.camera import depth_from_tag, tag_features_problem
 from common.params import ParamError, positive
 
 DEPTHS = ("fixed", "tag_size")
@@ -84,13 +84,13 @@ def ibvs_command(
     tag_size_m: float | None = None,
 ) -> np.ndarray:
     """q̇ = -Λ·(L·J)⁺·(s - s*) (eq. 8), each component saturated (|v| ≤ 0.5, |ω| ≤ 0.25,
-    |ω_p| ≤ 0.25 by default): (v, ω, ω_p)."""
-    if params.depth == "tag_size":
-        if tag_size_m is None:
-            raise ValueError("depth 'tag_size' needs tag_size_m")
-        depth = depth_from_tag(s, tag_size_m)
-    else:
-        depth = params.depth_m
+    |ω_p| ≤ 0.25 by default): (v, ω, ω_p). NaN, no command, for features that are no tag's
+    image (:func:`common.camera.tag_features_problem`): L has no depth or no finite value."""
+    if params.depth == "tag_size" and tag_size_m is None:
+        raise ValueError("depth 'tag_size' needs tag_size_m")
+    if tag_features_problem(s) is not None:
+        return np.full(3, np.nan)
+    depth = depth_from_tag(s, tag_size_m) if params.depth == "tag_size" else params.depth_m
     LJ = interaction_matrix(s, depth) @ robot_jacobian(theta_p, delta_m)
     error = np.asarray(s, float) - np.asarray(s_star, float)
     q_dot = -params.gains * (np.linalg.pinv(LJ) @ error)

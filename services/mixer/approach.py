@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.camera import tag_features_problem
 from common.odometry import Odometry, base_motion, move_point
 from common.robot import Robot
 
@@ -41,10 +42,15 @@ def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-def tag_pose_in_camera(features: np.ndarray, tag_size_m: float) -> tuple[float, float, float]:
+def tag_pose_in_camera(
+    features: np.ndarray, tag_size_m: float
+) -> tuple[float, float, float] | None:
     """The tag's centre (forward, left) and the direction (rad) of its printed face's normal,
     in the camera's heading frame, from its 8 features (App. C: per corner row, col = -x/z;
-    the corners top-left, top-right, bottom-right, bottom-left)."""
+    the corners top-left, top-right, bottom-right, bottom-left); None from features that are
+    no tag's image (:func:`common.camera.tag_features_problem`: a side without depth)."""
+    if tag_features_problem(features) is not None:
+        return None
     c = np.asarray(features, float).reshape(4, 2)
     sides = []
     for top, bottom in ((0, 3), (1, 2)):  # the viewer's left side, then the right
@@ -57,10 +63,14 @@ def tag_pose_in_camera(features: np.ndarray, tag_size_m: float) -> tuple[float, 
 
 def goal_in_robot_frame(
     features: np.ndarray, head_pan: float, tag_size_m: float, standoff_m: float, delta_m: float
-) -> tuple[float, float, float]:
+) -> tuple[float, float, float] | None:
     """The goal base pose (x, y, heading) in the robot frame: the camera ``standoff_m`` in
-    front of the tag along its normal, facing it, the head straight."""
-    forward, left, normal = tag_pose_in_camera(features, tag_size_m)
+    front of the tag along its normal, facing it, the head straight; None from features that
+    are no tag's image."""
+    tag = tag_pose_in_camera(features, tag_size_m)
+    if tag is None:
+        return None
+    forward, left, normal = tag
     cx = forward + standoff_m * math.cos(normal)
     cy = left + standoff_m * math.sin(normal)
     heading = normal + math.pi
@@ -101,10 +111,12 @@ def update_goal(
     standoff_m: float,
     robot: Robot,
 ) -> GoalEstimate | None:
-    """The goal placed anew from fresh ``features``; otherwise the last one carried along the
-    base's motion since; None before the tag was ever seen."""
+    """The goal placed anew from fresh ``features`` (a tag's image); otherwise the last one
+    carried along the base's motion since; None before the tag was ever seen."""
+    pose = None
     if features is not None:
         pose = goal_in_robot_frame(features, head_pan, tag_size_m, standoff_m, robot.head_delta_m)
+    if pose is not None:
         return GoalEstimate(pose, odometry)
     if estimate is None:
         return None

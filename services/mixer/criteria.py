@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.camera import depth_from_tag
+from common.camera import depth_from_tag, tag_features_problem
 from common.odometry import Odometry
 from common.params import ParamError, positive
 from common.robot import Robot
@@ -45,6 +45,7 @@ CRITERIA = ("fixed", "prediction")
 SPIRAL_STATES = (1, 2)
 HEAD_LIMIT_MARGIN_RAD = math.radians(1.0)  # "at the limit": within this of the pan stop
 MAX_TICK_GAP = 5  # the head command integrates at most this many ticks' worth at once
+NO_CENTRE = (math.nan, math.nan)  # O_s when there is no obstacle
 
 
 @dataclass(frozen=True)
@@ -134,10 +135,18 @@ class Goal:
     alpha_star_rad: float
     tag_size_m: float
 
+    def __post_init__(self) -> None:
+        problem = tag_features_problem(self.s_star)
+        if problem is not None:
+            raise ValueError(f"s* is no tag's image: {problem}")
+
     @cached_property
     def standoff_m(self) -> float:
-        """The camera-to-tag distance at the goal, from s*."""
-        return depth_from_tag(self.s_star, self.tag_size_m)
+        """The camera-to-tag distance at the goal, from s* (a tag's image: it has a depth)."""
+        depth = depth_from_tag(self.s_star, self.tag_size_m)
+        if depth is None:  # not reached: __post_init__ checks s*
+            raise ValueError("s* is no tag's image")
+        return depth
 
 
 @dataclass(frozen=True)
@@ -531,7 +540,10 @@ def step(
     robot: Robot | None = None,
 ) -> tuple[MixerState, MixerOutput]:
     """One mixer tick. Without a ``robot`` (its limits and geometry) only the thesis' laws
-    apply; the remedies that need the robot's geometry need it."""
+    apply; the remedies that need the robot's geometry need it. A centre that is not a finite
+    point is no obstacle (the decoder refuses one; no law can take it)."""
+    if not all(math.isfinite(c) for c in inputs.center):
+        inputs = replace(inputs, center=NO_CENTRE)
     features = inputs.features if inputs.tag_visible else None
     last_seen = state.last_seen_s if state.last_seen_s is not None else inputs.t_s
     if inputs.tag_visible:

@@ -70,8 +70,9 @@ def forward_blocked(
 
 def in_corridor(d: float, theta: float, half_width_m: float, length_m: float) -> bool:
     """Whether the point at (d, θ) lies in the corridor ahead: within ``half_width_m`` of the
-    heading line, in front of the base and nearer than ``length_m``."""
-    if not math.isfinite(d):
+    heading line, in front of the base and nearer than ``length_m``; none without a finite
+    point (NaN: no obstacle)."""
+    if not (math.isfinite(d) and math.isfinite(theta)):
         return False
     x, y = d * math.cos(theta), d * math.sin(theta)
     return x > 0 and abs(y) < half_width_m and d < length_m

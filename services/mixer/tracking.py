@@ -23,9 +23,12 @@ from common.robot import Robot
 
 def tag_in_robot_frame(
     features: np.ndarray, head_pan: float, tag_size_m: float, delta_m: float
-) -> tuple[float, float]:
-    """The tag's centre (x, y) in the robot frame from its 8 features and the head angle."""
+) -> tuple[float, float] | None:
+    """The tag's centre (x, y) in the robot frame from its 8 features and the head angle; None
+    from features that are no tag's image (no depth)."""
     depth = depth_from_tag(features, tag_size_m)
+    if depth is None:
+        return None
     left = float(np.mean(np.asarray(features, float)[1::2])) * depth  # col = -x/z: + is left
     c, sn = math.cos(head_pan), math.sin(head_pan)
     return delta_m + depth * c - left * sn, depth * sn + left * c
@@ -54,10 +57,12 @@ def update_estimate(
     tag_size_m: float,
     robot: Robot,
 ) -> TagEstimate:
-    """Measure the tag when ``features`` are fresh; otherwise carry the last estimate along the
-    base's motion since the previous update."""
+    """Measure the tag when ``features`` are fresh (and a tag's image); otherwise carry the
+    last estimate along the base's motion since the previous update."""
+    point = None
     if features is not None:
         point = tag_in_robot_frame(features, head_pan, tag_size_m, robot.head_delta_m)
+    if point is not None:
         return TagEstimate(point, t_s, odometry)
     if estimate.point is None or estimate.odometry is None:
         return TagEstimate(None, estimate.seen_s, odometry)

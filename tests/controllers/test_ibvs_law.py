@@ -142,3 +142,24 @@ def test_depth_from_tag_size() -> None:
     estimated = params.replace(IBVS, depth="tag_size")
     q_dot = ibvs_command(features(q), S_STAR, 0.0, ROBOT.head_delta_m, estimated, TAG_SIZE)
     assert q_dot[0] > 0  # drives towards the tag
+
+
+# Features no tag can give (issue 18): every corner at the centre, a flat quadrilateral, corners
+# beyond any camera's view. Each is "no depth" and no command, never an exception.
+NO_TAG = [
+    np.zeros(8),
+    np.array([0.1, 0.1, 0.1, 0.2, 0.1, 0.2, 0.1, 0.1]),
+    np.array([-1e200, 0.0, -1e200, 0.1, 1e200, 0.1, 1e200, 0.0]),
+]
+
+
+@pytest.mark.parametrize("s", NO_TAG, ids=["zeros", "flat", "huge"])
+def test_no_depth_from_features_no_tag_gives(s: np.ndarray) -> None:
+    assert depth_from_tag(s, TAG_SIZE) is None
+
+
+@pytest.mark.parametrize("ibvs", [IBVS, THESIS], ids=["tag_size", "fixed"])
+@pytest.mark.parametrize("s", NO_TAG, ids=["zeros", "flat", "huge"])
+def test_no_command_from_features_no_tag_gives(s: np.ndarray, ibvs: IbvsParams) -> None:
+    q_dot = ibvs_command(s, S_STAR, 0.0, ROBOT.head_delta_m, ibvs, TAG_SIZE)
+    assert q_dot.shape == (3,) and np.all(np.isnan(q_dot))

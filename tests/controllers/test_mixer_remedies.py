@@ -23,6 +23,8 @@ from services.mixer.approach import (
     carry_pose,
     goal_in_robot_frame,
     posture_command,
+    tag_pose_in_camera,
+    update_goal,
 )
 from services.mixer.criteria import (
     MAX_TICK_GAP,
@@ -35,7 +37,7 @@ from services.mixer.criteria import (
     next_state,
     step,
 )
-from services.mixer.guard import forward_blocked, scan_points, way_clear
+from services.mixer.guard import forward_blocked, in_corridor, scan_points, way_clear
 from services.mixer.tracking import (
     TagEstimate,
     pan_towards,
@@ -513,3 +515,49 @@ def test_the_pose_approach_leg_is_judged_on_its_own_command() -> None:
     assert out.state == 1
     _, out = step(replace(leg, approaching=False), ahead, DEFAULT, GOAL, ROBOT)
     assert out.state == 3
+
+
+# Payloads that decode yet no algorithm can take (issue 18): features no tag gives, a centre
+# with an infinite bearing. The decoders refuse them (tests/common/test_payload_limits.py);
+# the algorithms take them as "no measurement" all the same, never raising.
+ZERO_FEATURES = np.zeros(8)
+
+
+def test_features_no_tag_gives_place_no_tag_and_no_goal() -> None:
+    assert tag_in_robot_frame(ZERO_FEATURES, 0.0, TAG_SIZE, ROBOT.head_delta_m) is None
+    assert tag_pose_in_camera(ZERO_FEATURES, TAG_SIZE) is None
+    assert goal_in_robot_frame(ZERO_FEATURES, 0.0, TAG_SIZE, 1.0, ROBOT.head_delta_m) is None
+    odometry = Odometry(0.0, 0.0)
+    known = TagEstimate((3.0, 1.0), 0.0, odometry)
+    kept = update_estimate(known, 0.1, odometry, ZERO_FEATURES, 0.0, TAG_SIZE, ROBOT)
+    assert kept.point == pytest.approx((3.0, 1.0)) and kept.seen_s == 0.0
+    goal = GoalEstimate((2.0, 0.5, 0.1), odometry)
+    carried = update_goal(goal, odometry, ZERO_FEATURES, 0.0, TAG_SIZE, 1.0, ROBOT)
+    assert carried is not None and carried.pose == pytest.approx(goal.pose)
+
+
+def test_the_mixer_takes_features_no_tag_gives() -> None:
+    state, odometry = MixerState(), Odometry(0.0, 0.0)
+    for t in (0.0, 0.01):
+        state, out = step(
+            state,
+            inputs(t=t, features=ZERO_FEATURES, visible=True, odometry=odometry),
+            DEFAULT,
+            GOAL,
+            ROBOT,
+        )
+    assert math.isfinite(out.v) and math.isfinite(out.omega) and math.isfinite(out.head_target)
+
+
+def test_a_centre_with_an_infinite_bearing_is_no_obstacle() -> None:
+    assert not in_corridor(0.5, math.inf, 0.4, 1.0)
+    for mixer in (DEFAULT, THESIS, replace(DEFAULT, criterion="prediction")):
+        for start in range(4):
+            _, out = step(
+                MixerState(state=start),
+                inputs(center=(0.5, math.inf), n=1, odometry=Odometry(0.0, 0.0)),
+                mixer,
+                GOAL,
+                ROBOT,
+            )
+            assert math.isfinite(out.v)

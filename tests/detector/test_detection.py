@@ -13,6 +13,7 @@ from services.detector.detection import (
     detect_tag,
     make_detector,
     tag_dictionary,
+    to_gray,
 )
 
 PARAMS = params.load(DetectorParams, PARAMS_FILE)
@@ -124,3 +125,22 @@ def test_search_around_the_previous_corners_then_everywhere() -> None:
     elsewhere = np.array([[10, 10], [40, 10], [40, 40], [10, 40]], float)  # tag not there
     fallback = detect_tag(detector, image, PARAMS, 0, previous=elsewhere)
     assert np.max(np.abs(fallback - full)) < 0.01
+
+
+def test_an_image_without_pixels_holds_no_tag() -> None:
+    """Issue 18: an image of height 0 (cv2.error in the detector); the decoder refuses it, and
+    the detector takes it as an image without the tag all the same."""
+    empty = np.zeros((0, 640, 3), np.uint8)
+    gray = to_gray(empty)
+    assert gray.shape == (0, 640)
+    assert detect_tag(make_detector(PARAMS), gray, PARAMS, 0) is None
+
+
+def test_previous_corners_outside_a_smaller_image_search_it_whole() -> None:
+    """The last frame's corners beyond this frame's size (an empty window): the whole image."""
+    rng = np.random.default_rng(5)
+    truth = random_quad(rng)
+    image = camera_image(truth, rng)
+    far = np.array([[900, 700], [950, 700], [950, 750], [900, 750]], float)
+    found = detect_tag(make_detector(PARAMS), image, PARAMS, 0, previous=far)
+    assert found is not None and np.max(np.abs(found - truth)) < 0.5
