@@ -68,6 +68,7 @@ THROUGHPUT_S = 2.0
 START_TIMEOUT_S = 60.0
 TARGETS = {  # issue 5's targets on this 2-core machine, for the table
     "laser_processing_ms": "<= 0.3 median",
+    "laser_worst_case_ms": "< 67 (the scan period) median",
     "laser_seed_ratio": ">= 50",
     "detector_ms": "<= 5 median",
     "scan_to_cmd_ms": "<= 3 p99",

@@ -55,6 +55,12 @@ def bench_scan(robot: Robot) -> np.ndarray:
     return ranges.astype(np.float32)
 
 
+def worst_case_scan(robot: Robot) -> np.ndarray:
+    """Ranges of alternating returns, 1.0 and 1.5 m: every beam its own cluster, all of them to
+    merge into one (the merge's worst case)."""
+    return np.where(np.arange(robot.laser_beams) % 2 == 0, 1.0, 1.5).astype(np.float32)
+
+
 def _times_ms(call: Callable[[], object], n_calls: int) -> np.ndarray:
     call()  # warm caches
     times = np.empty(n_calls)
@@ -77,14 +83,20 @@ def _seed_port() -> ModuleType | None:
 
 
 def bench(n_calls: int = 1000) -> dict[str, Any]:
-    """``{"laser_processing_ms": {"median", "p99"}, "laser_seed_ratio": seed / ours}`` (medians;
-    the ratio is None when the seed port is not there)."""
+    """``{"laser_processing_ms": {"median", "p99"}, "laser_worst_case_ms": {"median", "p99"},
+    "laser_seed_ratio": seed / ours}`` (medians; the ratio is None when the seed port is not
+    there). The worst case is timed on a tenth of the calls."""
     robot = load_robot()
     ranges = bench_scan(robot)
     params = default_params()
     amin, inc = robot.laser_angle_min_rad, robot.laser_angle_increment_rad
     ours = _times_ms(lambda: spiral_center(ranges, amin, inc, params, robot.laser_x_m), n_calls)
     median = float(np.median(ours))
+    worst = worst_case_scan(robot)
+    worst_ms = _times_ms(
+        lambda: spiral_center(worst, amin, inc, params, robot.laser_x_m),
+        max(1, math.ceil(n_calls / SEED_CALL_FRACTION)),
+    )
     ratio = None
     port = _seed_port()
     if port is not None:
@@ -103,5 +115,9 @@ def bench(n_calls: int = 1000) -> dict[str, Any]:
         ratio = float(np.median(seed)) / median
     return {
         "laser_processing_ms": {"median": median, "p99": float(np.percentile(ours, 99))},
+        "laser_worst_case_ms": {
+            "median": float(np.median(worst_ms)),
+            "p99": float(np.percentile(worst_ms, 99)),
+        },
         "laser_seed_ratio": ratio,
     }

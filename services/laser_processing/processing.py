@@ -32,6 +32,11 @@ Where the seed code (App. B) is ambiguous or wrong, these choices hold, and the 
   ``laser_x_m`` beyond it (in the robot frame) defeats, and then returns the first point.
 - The count is the number of obstacles after merging (SPEC step 7); the seed publishes the
   number of range jumps.
+- O_s is never inside the robot's footprint: of O_c, O_b and O_p, only those at least
+  ``footprint_radius_m`` from the centre compete (O_c, a real return, always does). O_b and O_p
+  are built points: between the posts of a merged pair the segments O_c–P_i closing the gap
+  (the thesis' virtual closure, Fig. 12) pass through the robot, and so can the barycentre of
+  both posts; a centre there made the spiral law divide by d ≈ 0.
 """
 
 from __future__ import annotations
@@ -55,6 +60,15 @@ MARKER_NAMES = ("oc", "ob", "op", "os")
 # Bounding boxes only pre-filter the merge test: widen them so rounding never drops a pair.
 _BOX_SLACK = 1e-9
 CHUNK_POINTS = 16  # consecutive points under one bounding box in that pre-filter
+# Above this many clusters the merge runs on a grid instead (_merge_on_grid): the bounding
+# boxes' k × k tests and the point pairs they let through cost more by then (a scan of
+# alternating returns makes every beam a cluster).
+GRID_MERGE_CLUSTERS = 64
+# The cells whose points can be nearer than the merge distance to a cell's, half of them (each
+# pair of cells once): within two cells along x and y, cells being half the distance wide.
+_NEIGHBOUR_CELLS = tuple(
+    (dx, dy) for dx in range(-2, 3) for dy in range(-2, 3) if (dx, dy) > (0, 0)
+)
 
 Point = tuple[float, float]
 
@@ -106,6 +120,12 @@ def default_params() -> LaserParams:
 def default_laser_x_m() -> float:
     """``laser_x_m`` of ``robot.toml``, read once."""
     return load_robot().laser_x_m
+
+
+@functools.cache
+def default_footprint_radius_m() -> float:
+    """``footprint_radius_m`` of ``robot.toml``, read once."""
+    return load_robot().footprint_radius_m
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,14 +228,20 @@ def _segment_starts(labels: np.ndarray) -> np.ndarray:
 
 
 def _components(adjacent: np.ndarray) -> np.ndarray:
-    """For each node of a symmetric boolean adjacency matrix, the smallest node it connects to
-    (the transitive closure by repeated squaring: log2(k) products of k × k)."""
-    reach = (adjacent | np.eye(adjacent.shape[0], dtype=bool)).astype(np.float32)
-    while True:
-        wider = ((reach @ reach) > 0).astype(np.float32)
-        if np.array_equal(wider, reach):
-            return np.argmax(reach > 0, axis=1)
-        reach = wider
+    """For each node of a symmetric boolean adjacency matrix, the smallest node it connects to:
+    a breadth-first search from each node not yet reached, in increasing order, one row
+    operation per node (k × k element operations, k Python steps at most)."""
+    k = adjacent.shape[0]
+    root = np.full(k, -1, dtype=np.intp)
+    for node in range(k):
+        if root[node] >= 0:
+            continue
+        root[node] = node
+        frontier = np.array([node])
+        while frontier.size:
+            frontier = (adjacent[frontier].any(axis=0) & (root < 0)).nonzero()[0]
+            root[frontier] = node
+    return root
 
 
 def _closest_d2(
@@ -270,6 +296,9 @@ def merge_clusters(
     k = starts.size
     if k == 1:
         return labels, 1
+    if k > GRID_MERGE_CLUSTERS:
+        root = _merge_on_grid(x, y, labels, k, merge_distance_m)
+        return root[labels], int(np.count_nonzero(root == np.arange(k)))
     reach = merge_distance_m * (1 + _BOX_SLACK) + _BOX_SLACK
     if not _boxes_meet(x, y, starts, labels[starts], reach).any():  # no two clusters near
         return labels, k
@@ -292,6 +321,54 @@ def merge_clusters(
     adjacent[owner[ra[close]], owner[rb[close]]] = True
     root = _components(adjacent | adjacent.T)
     return root[labels], int(np.count_nonzero(root == np.arange(k)))
+
+
+def _merge_on_grid(
+    x: np.ndarray, y: np.ndarray, labels: np.ndarray, k: int, merge_distance_m: float
+) -> np.ndarray:
+    """For each of the ``k`` clusters, the smallest cluster it merges with, by a grid of cells
+    ``merge_distance_m / 2`` wide: the points of one cell are nearer than the distance (the
+    cell's diagonal is 0.71 of it), so the clusters in a cell merge outright, and each cell then
+    holds one obstacle; points two cells or more apart along x or y are not nearer, so only
+    neighbouring cells (5 × 5) of different obstacles compare their points. Union–find over the
+    clusters; the cost grows with the occupied cells, not with the clusters squared."""
+    cell = merge_distance_m / 2
+    ij = np.floor(np.column_stack([x, y]) / cell).astype(np.int64)
+    cells, cell_of = np.unique(ij, axis=0, return_inverse=True)
+    cell_of = cell_of.ravel()
+    parent = list(range(k))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    def union(a: int, b: int) -> None:
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)  # the root stays the smallest label
+
+    member: dict[int, int] = {}  # a cluster in each cell
+    for c, label in np.unique(np.column_stack([cell_of, labels]), axis=0).tolist():
+        if c in member:
+            union(member[c], label)
+        else:
+            member[c] = label
+    order = np.argsort(cell_of, kind="stable")
+    bounds = np.searchsorted(cell_of[order], np.arange(cells.shape[0] + 1))
+    index = {(cx, cy): c for c, (cx, cy) in enumerate(cells.tolist())}
+    for c, (cx, cy) in enumerate(cells.tolist()):
+        pa = order[bounds[c] : bounds[c + 1]]
+        for dx, dy in _NEIGHBOUR_CELLS:
+            other = index.get((cx + dx, cy + dy))
+            if other is None or find(member[c]) == find(member[other]):
+                continue
+            pb = order[bounds[other] : bounds[other + 1]]
+            d2 = (x[pa, None] - x[pb]) ** 2 + (y[pa, None] - y[pb]) ** 2
+            if math.sqrt(d2.min()) < merge_distance_m:  # sqrt: the seed's verdict
+                union(member[c], member[other])
+    return np.array([find(a) for a in range(k)], dtype=np.intp)
 
 
 def barycentre(
@@ -331,13 +408,15 @@ def spiral_center(
     angle_increment: float,
     params: LaserParams | None = None,
     laser_x_m: float | None = None,
+    footprint_radius_m: float | None = None,
 ) -> SpiralCenter:
     """O_c, O_b, O_p and O_s on the nearest obstacle of one scan (§3.1 steps 1–7).
 
     ``ranges`` (m) one per beam, NaN or inf where there is no return; ``angle_min`` and
     ``angle_increment`` (rad) as in a LaserScan. ``params`` None takes ``params.toml``'s
-    defaults, ``laser_x_m`` None robot.toml's. Bad arguments raise ValueError naming them; any
-    ranges, NaN, inf, zero or negative, give a result (no centre when nothing is kept).
+    defaults, ``laser_x_m`` and ``footprint_radius_m`` None robot.toml's. Bad arguments raise
+    ValueError naming them; any ranges, NaN, inf, zero or negative, give a result (no centre
+    when nothing is kept).
     """
     r = _ranges(ranges)
     angle_min = _finite("angle_min", angle_min)
@@ -345,6 +424,11 @@ def spiral_center(
         raise ValueError(f"angle_increment: expected > 0, got {angle_increment!r}")
     p = default_params() if params is None else params
     laser_x = default_laser_x_m() if laser_x_m is None else _finite("laser_x_m", laser_x_m)
+    footprint = (
+        default_footprint_radius_m()
+        if footprint_radius_m is None
+        else _finite("footprint_radius_m", footprint_radius_m)
+    )
 
     beams = kept_beams(r, p)
     if beams.size == 0:
@@ -366,10 +450,17 @@ def spiral_center(
     radius = p.barycentre_radius_m if p.barycentre == "local" else None
     ob = barycentre(ox, oy, oc, radius)
     op = nearest_projection(ox, oy, oc, float(od[i]))
-    os_ = min((oc, ob, op), key=_norm)  # the first of equals, as the seed's strict <
+    os_ = spiral_centre_of(oc, ob, op, footprint)
     points = np.empty((members.size, 2))
     points[:, 0], points[:, 1] = ox, oy
     return SpiralCenter(oc, ob, op, os_, n_obstacles, _frozen(points))
+
+
+def spiral_centre_of(oc: Point, ob: Point, op: Point, footprint_radius_m: float) -> Point:
+    """O_s: the nearest of O_c, O_b, O_p, the first of equals as the seed's strict < (step 6),
+    leaving out a built point (O_b, O_p) inside the robot's footprint (see the module's notes)."""
+    outside = [oc, *(p for p in (ob, op) if _norm(p) >= footprint_radius_m)]
+    return min(outside, key=_norm)
 
 
 def _norm(point: Point) -> float:

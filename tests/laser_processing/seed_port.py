@@ -15,7 +15,9 @@ docstring gives the reasons):
 5. ``calculate_Op`` leaves out P_i == O_c only (the seed: every P_i with O_c's x);
 6. O_b from the points within ``barycentre_radius`` of O_c when ``barycentre == "local"``;
 7. the count returned is the number of obstacles after merging (the seed publishes the number
-   of range jumps).
+   of range jumps);
+8. ``calculate_Os`` leaves out O_b and O_p when they lie inside the robot's footprint
+   (``footprint_radius``; 0, the default, keeps the seed's choice).
 
 This file imports nothing of the project: ``services/laser_processing/bench.py`` loads it by its
 path to time the seed against the vectorised code.
@@ -52,7 +54,9 @@ class StaticObst:  # the seed's staticObst_class, its publishers and its print("
         barycentre: str = "all",
         barycentre_radius: float = 1.5,
         split_at_dropouts: bool = True,
+        footprint_radius: float = 0.0,
     ) -> None:
+        self.footprintRadius = footprint_radius
         self.barycentre = barycentre
         self.barycentreRadius = barycentre_radius
         self.splitAtDropouts = split_at_dropouts
@@ -386,8 +390,12 @@ class StaticObst:  # the seed's staticObst_class, its publishers and its print("
         # Look for the shortest distance
         minDist = float("inf")
         index = 0
-        candidates = [self.oc, self.ob, self.op]
-        for i in range(3):
+        # CHANGE 8: O_b and O_p only from outside the footprint (O_c always)
+        candidates = [self.oc]
+        for point in (self.ob, self.op):
+            if point[2] >= self.footprintRadius:
+                candidates.append(point)
+        for i in range(len(candidates)):
             if candidates[i][2] < minDist:
                 minDist = candidates[i][2]
                 index = i
@@ -410,10 +418,11 @@ def seed_spiral_center(
     barycentre: str = "all",
     barycentre_radius: float = 1.5,
     split_at_dropouts: bool = True,
+    footprint_radius: float = 0.0,
 ) -> dict[str, Any]:
     """One scan through the port: ``oc``, ``ob``, ``op``, ``os`` as (x, y) or None,
     ``n_obstacles`` and ``obstacle_points`` (a list of (x, y)), as the vectorised result."""
-    node = StaticObst(barycentre, barycentre_radius, split_at_dropouts)
+    node = StaticObst(barycentre, barycentre_radius, split_at_dropouts, footprint_radius)
     node.callback_laser(Scan([float(r) for r in ranges], angle_min, angle_increment, range_max))
     return {
         "oc": _point(node.oc),

@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from common.params import replace
+from common.robot import load_robot
 from services.laser_processing import SpiralCenter, load_params, spiral_center
 
 from .scans import Circle, Laser, Segment, box, polyline, scan, table_legs
@@ -19,6 +20,7 @@ from .seed_port import seed_spiral_center
 
 LASER = Laser.of()
 TOLERANCE_M = 1e-9
+FOOTPRINT_M = load_robot().footprint_radius_m
 DROPOUTS = [math.nan, math.inf, -math.inf, 0.0, -1.0, 0.1, 30.0]
 
 
@@ -47,6 +49,7 @@ def compare(ranges: np.ndarray, barycentre: str, split_at_dropouts: bool = True)
         barycentre=barycentre,
         barycentre_radius=params.barycentre_radius_m,
         split_at_dropouts=split_at_dropouts,
+        footprint_radius=FOOTPRINT_M,
     )
     assert_same(ours, seed)
     return ours

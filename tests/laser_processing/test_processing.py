@@ -4,6 +4,7 @@ by one, and the edge cases: synthetic scans by exact ray casting (``scans.py``).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from hypothesis import strategies as st
 from common.robot import load_robot
 from services.laser_processing import LaserParams, SpiralCenter, load_params, spiral_center
 from services.laser_processing.processing import (
+    GRID_MERGE_CLUSTERS,
     MARKER_NAMES,
     cluster_labels,
     kept_beams,
@@ -368,6 +370,39 @@ def test_merge_matches_the_definition(sizes, seed, spread):
     assert obstacle.tolist() == expected.tolist()
 
 
+@settings(max_examples=20, deadline=None)
+@given(n_clusters=st.integers(GRID_MERGE_CLUSTERS + 1, 300), seed=st.integers(0, 2**32 - 1))
+def test_merge_of_many_clusters_matches_the_definition(n_clusters, seed):
+    """Past GRID_MERGE_CLUSTERS the merge runs on a grid: still the definition."""
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(1, 4, n_clusters)
+    labels = np.repeat(np.arange(n_clusters), sizes)
+    x, y = rng.uniform(-6.0, 6.0, (2, labels.size))
+    obstacle, n = merge_clusters(x, y, labels, 1.0)
+    expected, n_expected = brute_force_merge(x, y, labels, 1.0)
+    assert n == n_expected
+    assert obstacle.tolist() == expected.tolist()
+
+
+SCAN_PERIOD_S = 1.0 / load_robot().laser_rate_hz
+
+
+@pytest.mark.parametrize("far_m", [1.5, 3.0], ids=["merging", "apart"])
+def test_worst_case_scan_is_processed_well_within_the_scan_period(far_m):
+    """Alternating returns make every beam a cluster (666 of them): the merge used a k × k
+    closure by matrix squaring, 0.09-0.15 s a scan against the 67 ms between scans. Bounded
+    now (a few ms: `bench` prints it); asserted against the period, with a margin of 4 for a
+    loaded machine, on the median of five calls."""
+    ranges = np.where(np.arange(LASER.beams) % 2 == 0, 1.0, far_m)
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        c = spiral_center(ranges, LASER.angle_min, LASER.angle_increment)
+        times.append(time.perf_counter() - start)
+    assert c.n_obstacles == (1 if far_m < load_params().merge_distance_m else 2)
+    assert float(np.median(times)) < SCAN_PERIOD_S / 4
+
+
 def test_merge_threshold_is_strict():
     labels = np.array([0, 1])
     assert merge_clusters(np.array([0.0, 1.0]), np.zeros(2), labels, 1.0)[1] == 2
@@ -438,3 +473,49 @@ def test_given_parameters_are_used_as_given():
     shifted = spiral_center(scan(close), LASER.angle_min, LASER.angle_increment, laser_x_m=0.0)
     expected = centre_of(close).obstacle_points - (LASER.x_m, 0.0)
     np.testing.assert_allclose(shifted.obstacle_points, expected, atol=1e-12)
+
+
+# Two posts (r = 0.15 m) 1.3 m apart between their surfaces, as far apart as the default merge
+# joins (1.7 m): one obstacle, whose O_s is the thesis' virtual closure of the gap (Fig. 12).
+POST_RADIUS_M = 0.15
+FOOTPRINT_M = load_robot().footprint_radius_m
+
+
+def posts(dx: float, dy: float) -> list[Circle]:
+    """The two posts of the review's case, moved by (dx, dy) in the robot frame."""
+    return [
+        Circle((0.0 + dx, 0.75 + dy), POST_RADIUS_M),
+        Circle((0.1 + dx, -0.85 + dy), POST_RADIUS_M),
+    ]
+
+
+def test_os_between_a_merged_pair_is_a_real_point_outside_the_footprint():
+    """The robot between the posts: the segment closing the gap passes through the robot, so the
+    projection of its centre on it lies on the robot (d ≈ 0.9 mm on the old code, and the
+    barycentre of both posts 0.15 m from the centre). O_s is the nearest real return, never a
+    point inside the footprint."""
+    c = centre_of(posts(0.0, 0.0), load_params())
+    assert c.n_obstacles == 1
+    assert c.distance >= FOOTPRINT_M
+    assert c.os == c.oc
+    assert c.distance == pytest.approx(0.75 - POST_RADIUS_M, abs=0.01)
+
+
+def test_os_before_a_merged_pair_closes_the_gap():
+    """The robot 1.5 m before the gap: O_s is the projection on the closure between the posts,
+    nearer than either post, between them."""
+    c = centre_of(posts(1.5, 0.0), load_params())
+    assert c.n_obstacles == 1
+    assert c.os == c.op
+    assert norm(c.os) < norm(c.oc) - 0.05
+    assert -0.85 + POST_RADIUS_M < c.os[1] < 0.75 - POST_RADIUS_M
+    assert c.os[0] == pytest.approx(1.5, abs=0.15)
+
+
+def test_os_beside_a_merged_pair_is_the_near_post():
+    """The pair along the robot's left side: the closure lies beyond the near post, so O_s is
+    that post's nearest point."""
+    c = centre_of([Circle((0.0, 1.0), POST_RADIUS_M), Circle((0.1, 2.6), POST_RADIUS_M)])
+    assert c.os == c.oc
+    assert c.distance == pytest.approx(1.0 - POST_RADIUS_M, abs=0.01)
+    assert c.distance >= FOOTPRINT_M
