@@ -36,6 +36,7 @@ class SpiralParams:
     head_depth: str
     limit_omega: bool
     hold_stale_features: bool
+    wrap_error: bool
 
     def check(self) -> None:
         positive(self, "d_star_m", "lambda_s", "head_depth_m")
@@ -82,11 +83,22 @@ def alpha_d(alpha_star: float, d_star: float, d0: float) -> float:
     return alpha_star
 
 
-def spiral_omega(d: float, alpha: float, law: SpiralLatch) -> float:
+def wrap_angle(angle: float) -> float:
+    """The same angle in [-π, π) (rad)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def spiral_omega(d: float, alpha: float, law: SpiralLatch, wrap: bool = True) -> float:
     """ω = λ_s·E_s + (v/d)·sin α, E_s = α - α* - α_d·ε (eqs. 12-13, without the α_d·ε̇ term,
-    as the seed)."""
+    as the seed); d > 0 (m). With ``wrap``, E_s is taken in [-π, π): the same turn on both sides
+    of α = ±π (O_s behind), where the seed's unwrapped error jumps by 2π and turns the long
+    way round."""
+    if not d > 0:
+        raise ValueError(f"d: expected > 0, got {d!r}")
     eps = normalised_distance_error(d, law.d_star, law.d0)
     error = alpha - law.alpha_star - alpha_d(law.alpha_star, law.d_star, law.d0) * eps
+    if wrap:
+        error = wrap_angle(error)
     return law.lambda_s * error + (law.v / d) * math.sin(alpha)
 
 
@@ -135,10 +147,13 @@ class SpiralInputs:
 def spiral_command(
     inputs: SpiralInputs, params: SpiralParams, robot: Robot
 ) -> tuple[float, float, float]:
-    """(v, ω, ω_p); zero with no obstacle, as the seed."""
+    """(v, ω, ω_p); zero with no obstacle, as the seed. O_s is taken no nearer than the
+    footprint's edge: laser processing never puts it inside, and a return there is a contact,
+    where the law's v/d would grow without bound."""
     if not math.isfinite(inputs.d) or inputs.law is None:
         return 0.0, 0.0, 0.0
-    omega = spiral_omega(inputs.d, inputs.theta, inputs.law)
+    d = max(inputs.d, robot.footprint_radius_m)
+    omega = spiral_omega(d, inputs.theta, inputs.law, params.wrap_error)
     if params.limit_omega:
         omega = float(np.clip(omega, -robot.max_angular_radps, robot.max_angular_radps))
     omega_p = 0.0

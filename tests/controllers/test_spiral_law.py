@@ -132,3 +132,30 @@ def test_spiral_command_saturates_omega_and_stands_without_obstacle() -> None:
 def test_target_side_is_the_tags_bearing() -> None:
     assert target_side(SpiralInputs(y0=0.1, head_pan=0.0)) == 1.0
     assert target_side(SpiralInputs(y0=0.1, head_pan=-0.5)) == -1.0
+
+
+def test_spiral_law_is_finite_with_o_s_at_or_inside_the_footprint() -> None:
+    """O_s at d = 0 (inside the robot) divided (v/d)·sin α by zero and killed the spiral service;
+    the law takes d no nearer than the footprint's edge."""
+    robot = load_robot()
+    for d in (0.0, 1e-4, robot.footprint_radius_m / 2):
+        inputs = SpiralInputs(d=d, theta=0.3, y0=None, mode=1, law=latch(SPIRAL, 0.8))
+        v, omega, omega_p = spiral_command(inputs, SPIRAL, robot)
+        at_edge = spiral_command(replace(inputs, d=robot.footprint_radius_m), SPIRAL, robot)
+        assert (v, omega, omega_p) == at_edge
+        assert all(math.isfinite(x) for x in (v, omega, omega_p))
+
+
+def test_spiral_error_is_wrapped_where_alpha_crosses_pi() -> None:
+    """Just either side of α = ±π (O_s behind the robot) the task error is the same turn: ω
+    is continuous there (unwrapped, it jumps by 2π·λ_s)."""
+    law = latch(SPIRAL, 0.75)
+    left = spiral_omega(0.75, math.pi - 1e-6, law)
+    right = spiral_omega(0.75, -math.pi + 1e-6, law)
+    assert left == pytest.approx(right, abs=1e-4)
+    thesis = params.load(SpiralParams, PARAMS_FILE, profile="thesis")
+    literal = latch(thesis, 0.75)
+    jump = spiral_omega(0.75, math.pi - 1e-6, literal, wrap=False) - spiral_omega(
+        0.75, -math.pi + 1e-6, literal, wrap=False
+    )
+    assert jump == pytest.approx(2 * math.pi * thesis.lambda_s, abs=1e-4)
