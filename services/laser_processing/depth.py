@@ -1,0 +1,160 @@
+"""What the laser cannot see, from the head camera's depth image: table tops and other overhangs
+as returns of a virtual scan in the laser's frame, in the manner of ROS' depthimage_to_laserscan
+and pointcloud_to_laserscan, and an odometry-carried memory of them (the head looks at the tag,
+not always where the base goes). A remedy of the default profile; pure numpy, no I/O.
+
+Frames: the robot (base) frame has its origin on the floor below the base centre, x forward,
+y left, z up (m). The camera is level (tilt fixed at 0) on the pan axis, ``head_delta_m`` ahead
+of the centre and ``camera_z_m`` above the floor (``common/robot.toml``); panned by θ_p (rad,
+anticlockwise). A depth image holds z-depth (m, along the optical axis, as REP 118 and MuJoCo's
+depth buffer), NaN or 0 where there is no return; pixels in OpenCV's convention.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.odometry import Odometry, base_motion
+from common.robot import Robot
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """Where the depth camera looks from, and its pinhole intrinsics (px)."""
+
+    f_px: float
+    cx_px: float
+    cy_px: float
+    delta_m: float  # the pan axis ahead of the base centre
+    z_m: float  # the optical centre above the floor
+
+
+@dataclass(frozen=True)
+class LaserGeometry:
+    """The laser whose beams the virtual scan fills: ``x_m`` ahead of the base centre."""
+
+    x_m: float
+    angle_min: float
+    angle_increment: float
+    beams: int
+
+
+def depth_points(
+    depth_m: np.ndarray,
+    pan_rad: float,
+    mount: CameraMount,
+    min_z_m: float,
+    max_z_m: float,
+    stride_px: int = 1,
+) -> np.ndarray:
+    """The (N, 2) points (x, y in the base frame, m) of the returns of ``depth_m`` (H, W) whose
+    height lies within (``min_z_m``, ``max_z_m``): above the floor margin and below the robot's
+    top, what the robot's body would hit. Every ``stride_px``-th row and column."""
+    depth = np.asarray(depth_m, dtype=np.float32)[::stride_px, ::stride_px]
+    rows = np.arange(0, depth_m.shape[0], stride_px, dtype=np.float32)
+    cols = np.arange(0, depth_m.shape[1], stride_px, dtype=np.float32)
+    valid = np.isfinite(depth) & (depth > 0)
+    # height of each return: the camera's, less the pixel row's drop below the optical axis
+    up = (mount.cy_px - rows)[:, None] / mount.f_px * depth
+    height = mount.z_m + up
+    keep = valid & (height > min_z_m) & (height < max_z_m)
+    r, c = keep.nonzero()
+    forward = depth[r, c]
+    left = (mount.cx_px - cols[c]) / mount.f_px * forward
+    cos_p, sin_p = math.cos(pan_rad), math.sin(pan_rad)
+    x = mount.delta_m + forward * cos_p - left * sin_p
+    y = forward * sin_p + left * cos_p
+    return np.column_stack([x, y]).astype(np.float64)
+
+
+def virtual_scan(points: np.ndarray, laser: LaserGeometry, range_max_m: float) -> np.ndarray:
+    """Ranges (m, float64, one per beam of ``laser``) of ``points`` (N, 2, base frame) seen from
+    the laser: the nearest point per beam, inf where none (or beyond ``range_max_m``). Points
+    outside the beams' angles are left out."""
+    ranges = np.full(laser.beams, np.inf)
+    if len(points) == 0:
+        return ranges
+    dx = points[:, 0] - laser.x_m
+    dy = points[:, 1]
+    r = np.hypot(dx, dy)
+    beam = np.rint((np.arctan2(dy, dx) - laser.angle_min) / laser.angle_increment).astype(np.intp)
+    inside = (beam >= 0) & (beam < laser.beams) & (r < range_max_m)
+    np.minimum.at(ranges, beam[inside], r[inside])
+    return ranges
+
+
+def fuse(laser_ranges: np.ndarray, depth_ranges: np.ndarray) -> np.ndarray:
+    """The nearer return per beam of the laser and the depth scan (float32, as a LaserScan)."""
+    return np.fmin(np.asarray(laser_ranges, np.float32), depth_ranges.astype(np.float32))
+
+
+@dataclass(frozen=True)
+class DepthMemory:
+    """Depth returns kept in the robot frame as the base moves: ``points`` (N, 2, m) carried by
+    the wheels' odometry, each with the time it was seen (``seen_s``), up to a bound."""
+
+    points: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    seen_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    odometry: Odometry | None = None
+
+
+def carry(points: np.ndarray, forward_m: float, turn_rad: float) -> np.ndarray:
+    """Fixed points' coordinates (N, 2) in the robot frame after the base moved ``forward_m``
+    along an arc turning by ``turn_rad`` (common/odometry.py's ``move_point``, for arrays)."""
+    half = turn_rad / 2
+    x = points[:, 0] - forward_m * math.cos(half)
+    y = points[:, 1] - forward_m * math.sin(half)
+    c, s = math.cos(turn_rad), math.sin(turn_rad)
+    return np.column_stack([c * x + s * y, -s * x + c * y])
+
+
+def thin(points: np.ndarray, seen_s: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """One point per ``cell_m`` square, the newest seen (ties: the first): the memory's bound
+    over space, whatever the camera's rate."""
+    if len(points) == 0:
+        return points, seen_s
+    cells = np.floor(points / cell_m).astype(np.int64)
+    newest_first = np.argsort(-seen_s, kind="stable")
+    _, first = np.unique(cells[newest_first], axis=0, return_index=True)
+    keep = np.sort(newest_first[first])
+    return points[keep], seen_s[keep]
+
+
+def move_memory(memory: DepthMemory, odometry: Odometry | None, robot: Robot) -> DepthMemory:
+    """``memory`` carried to the wheel angles ``odometry`` (unchanged without a reading)."""
+    if odometry is None or memory.odometry is None or len(memory.points) == 0:
+        return DepthMemory(memory.points, memory.seen_s, odometry or memory.odometry)
+    forward, turn = base_motion(memory.odometry, odometry, robot)
+    return DepthMemory(carry(memory.points, forward, turn), memory.seen_s, odometry)
+
+
+def remember(
+    memory: DepthMemory,
+    seen: np.ndarray,
+    t_s: float,
+    odometry: Odometry | None,
+    robot: Robot,
+    memory_s: float,
+    cell_m: float,
+    max_points: int,
+) -> DepthMemory:
+    """``memory`` carried to ``odometry``, with ``seen`` (N, 2, the current frame) added at
+    ``t_s`` (s), points older than ``memory_s`` forgotten, one per ``cell_m`` kept, and at most
+    ``max_points`` (the newest)."""
+    moved = move_memory(memory, odometry, robot)
+    points = np.concatenate([moved.points, np.asarray(seen, float).reshape(-1, 2)])
+    seen_s = np.concatenate([moved.seen_s, np.full(len(seen), t_s)])
+    fresh = seen_s > t_s - memory_s
+    points, seen_s = thin(points[fresh], seen_s[fresh], cell_m)
+    if len(points) > max_points:
+        newest = np.sort(np.argsort(-seen_s, kind="stable")[:max_points])
+        points, seen_s = points[newest], seen_s[newest]
+    return DepthMemory(points, seen_s, moved.odometry)
+
+
+def recall_points(memory: DepthMemory, t_s: float, memory_s: float) -> np.ndarray:
+    """The remembered points (N, 2) not older than ``memory_s`` at ``t_s``."""
+    return memory.points[memory.seen_s > t_s - memory_s]
