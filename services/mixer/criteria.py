@@ -12,8 +12,8 @@ then search for it; leave the spiral when no obstacle is left; enter it by predi
 near; go back to it when an obstacle comes ahead in an IBVS state, but enter it from an IBVS
 state only for an obstacle in the way to the goal pose and only while driving forward; drive to
 the goal pose when IBVS stalls with the head pinned, or when the circle heads at or passes by
-the goal; keep every command within the robot's limits; and a last-resort guard against
-driving into what the laser sees.
+the goal; keep every command within the robot's limits; and a last-resort guard, on the command
+the base gets, against driving into what the laser sees and reversing far into what it cannot.
 """
 
 from __future__ import annotations
@@ -37,7 +37,13 @@ from services.mixer.approach import (
     posture_command,
     update_goal,
 )
-from services.mixer.guard import corridor_clear, forward_blocked, in_corridor, way_clear
+from services.mixer.guard import (
+    corridor_clear,
+    forward_blocked,
+    in_corridor,
+    reverse_speed_limit_mps,
+    way_clear,
+)
 from services.mixer.tracking import TagEstimate, pan_towards, update_estimate
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
@@ -95,6 +101,7 @@ class MixerParams:
     guard: bool
     guard_margin_m: float
     guard_latency_s: float
+    guard_reverse_m: float
     limit_commands: bool
 
     def check(self) -> None:
@@ -114,6 +121,10 @@ class MixerParams:
             "search_timeout_s",
             "prediction_max_enter_m",
         )
+        if not self.guard_reverse_m >= 0:
+            raise ParamError(
+                f"parameter 'guard_reverse_m': expected >= 0, got {self.guard_reverse_m!r}"
+            )
 
     @property
     def period_s(self) -> float:
@@ -186,6 +197,7 @@ class MixerState:
     pinned_since_s: float | None = None  # the head on its stop in an IBVS state since
     goal_pose: GoalEstimate | None = None  # where the base should end, from the tag
     approaching: bool = False  # on the pose approach's leg
+    reversed_m: float = 0.0  # commanded backwards beyond where the base last drove forward to
 
 
 @dataclass(frozen=True)
@@ -519,6 +531,38 @@ def _limited(
     )
 
 
+def _guarded(
+    v: float,
+    omega: float,
+    points: np.ndarray,
+    reversed_m: float,
+    dt_s: float,
+    params: MixerParams,
+    robot: Robot,
+) -> tuple[float, bool, float]:
+    """(v, whether the guard changed it, the distance reversed since): the guard on the command
+    the base gets (after :func:`_limited`). Forward: none onto a laser return within the
+    stopping distance (:func:`forward_blocked`). Backward, where the laser is blind: at most
+    ``guard_reverse_m`` beyond where the base last drove forward to, at a speed it can stop
+    from within what is left; driving forward gives that room back."""
+    blocked = forward_blocked(
+        points,
+        v,
+        omega,
+        robot.footprint_radius_m,
+        params.guard_margin_m,
+        robot.max_linear_accel_mps2,
+        params.guard_latency_s,
+    )
+    if blocked:
+        return 0.0, True, reversed_m
+    room = max(params.guard_reverse_m - reversed_m, 0.0)
+    slowest = -reverse_speed_limit_mps(room, robot.max_linear_accel_mps2, params.guard_latency_s)
+    slowest = max(slowest, -room / dt_s)  # nor further than the room within this tick
+    limited = max(v, slowest)
+    return limited, limited != v, max(reversed_m - limited * dt_s, 0.0)
+
+
 def _driving(
     state: MixerState,
     ibvs: tuple[float, float, float] | None,
@@ -674,21 +718,14 @@ def step(
         head_target, turn = _search(inputs, tag, lost_for, machine, params, robot)
         if turn is not None:
             v, omega = 0.0, turn
-    guarded = False
-    if params.guard and robot is not None:
-        guarded = forward_blocked(
-            inputs.points,
-            v,
-            omega,
-            robot.footprint_radius_m,
-            params.guard_margin_m,
-            robot.max_linear_accel_mps2,
-            params.guard_latency_s,
-        )
-        v = 0.0 if guarded else v
     if robot is not None:
         v, omega, head_target = _limited(v, omega, head_target, head_from, head_dt, params, robot)
-    new = replace(new, head_command=head_target)
+    guarded, reversed_m = False, state.reversed_m
+    if params.guard and robot is not None:
+        v, guarded, reversed_m = _guarded(
+            v, omega, inputs.points, state.reversed_m, dt, params, robot
+        )
+    new = replace(new, head_command=head_target, reversed_m=reversed_m)
     entered = machine in SPIRAL_STATES and state.state not in SPIRAL_STATES
     out = MixerOutput(
         v, omega, head_target, machine, mode, False, False, error_px, entered, in_search, guarded

@@ -1,6 +1,7 @@
 """The last-resort guard (SPEC §3.5), in the manner of Nav2's Collision Monitor stop zone: no
 forward motion that would bring the robot's footprint, plus a margin, onto a point the laser
-sees, within the distance the base needs to stop. Pure, no I/O.
+sees, within the distance the base needs to stop; and, since the laser sees only ±110° ahead,
+no reversing further than a bounded distance into what it cannot see. Pure, no I/O.
 
 Frames: robot frame x forward, y left (m), origin at the base centre.
 """
@@ -33,6 +34,14 @@ def scan_points(
 def stopping_distance_m(v_mps: float, accel_mps2: float, latency_s: float) -> float:
     """How far the base runs at ``v_mps`` before it stands: the reaction, then braking."""
     return v_mps * latency_s + v_mps * v_mps / (2 * accel_mps2)
+
+
+def reverse_speed_limit_mps(room_m: float, accel_mps2: float, latency_s: float) -> float:
+    """The highest speed at which the base still stops within ``room_m``: the root of
+    :func:`stopping_distance_m` (v·latency + v²/(2·accel) = room)."""
+    if room_m <= 0:
+        return 0.0
+    return accel_mps2 * (math.sqrt(latency_s * latency_s + 2 * room_m / accel_mps2) - latency_s)
 
 
 def arc_positions(distance_m: float, v_mps: float, omega_radps: float) -> np.ndarray:
