@@ -5,6 +5,13 @@ Threading: Zenoh delivers samples on its own threads. A node decodes there (chea
 the handler call for its one dispatch thread, so a service's state is touched by one thread only
 and needs no locks. A payload that does not decode is dropped, counted and logged once per burst.
 
+Errors: a handler that raises ``ValueError``, ``KeyError`` or ``IndexError`` met a message that
+lacks what it needs (a JointState without the head's joint): malformed, dropped like a payload
+that does not decode. Any other error of a handler, and any error of a trigger's computation
+whatever fired it (a topic, a timer, the clock, the lockstep gate), is a *failure*: logged with
+its traceback once per burst, counted per trigger in ``info()["failed"]``, and the trigger's
+``fallback`` (a safe output) runs for that tick instead; the node goes on.
+
 A service is ``build(node, params, args)``: it declares handlers with :meth:`Node.on`, outputs
 with :meth:`Node.publisher` and its computation with :meth:`Node.trigger`; :func:`run_service`
 parses the flags, loads the parameters and spins until SIGINT or SIGTERM. A service that drives
@@ -17,6 +24,7 @@ import argparse
 import heapq
 import json
 import logging
+import math
 import os
 import queue
 import signal
@@ -116,32 +124,31 @@ def client_args(endpoint: str, **extra: Any) -> argparse.Namespace:
     )
 
 
-# --- drops ------------------------------------------------------------------------------------
+# --- drops and failures ------------------------------------------------------------------------
 
 
-class DropCounter:
-    """Counts malformed payloads per key; logs the first of each burst and the burst's size."""
+class _BurstCounter:
+    """Counts events per key; logs the first of each burst and, at the next burst, how many
+    more the last one had, so a fault repeated every tick logs once a burst, not every tick.
+    ``first`` formats (node, key, error), ``more`` (node, count, key)."""
 
-    def __init__(self, node_name: str) -> None:
+    def __init__(self, node_name: str, first: str, more: str, traceback: bool) -> None:
         self._node = node_name
+        self._first, self._more, self._traceback = first, more, traceback
         self._lock = threading.Lock()
         self.counts: dict[str, int] = {}
-        self._burst: dict[str, tuple[float, int]] = {}  # key -> (last drop time, drops in burst)
+        self._burst: dict[str, tuple[float, int]] = {}  # key -> (last event time, events in burst)
 
-    def drop(self, key: str, error: Exception) -> None:
+    def count(self, key: str, error: Exception) -> None:
         with self._lock:
             self.counts[key] = self.counts.get(key, 0) + 1
         now = time.monotonic()
-        last, in_burst = self._burst.get(key, (-1e9, 0))
+        last, in_burst = self._burst.get(key, (-math.inf, 0))
         if now - last > DROP_BURST_GAP_S:
             if in_burst > 1:
-                log.warning(
-                    "%s: %d more malformed payloads were dropped on %s",
-                    self._node,
-                    in_burst - 1,
-                    key,
-                )
-            log.warning("%s: dropped a malformed payload on %s: %s", self._node, key, error)
+                log.warning(self._more, self._node, in_burst - 1, key)
+            exc_info = error if self._traceback else None
+            log.warning(self._first, self._node, key, error, exc_info=exc_info)
             in_burst = 0
         self._burst[key] = (now, in_burst + 1)
 
@@ -153,6 +160,35 @@ class DropCounter:
         """The counts now (safe from another thread)."""
         with self._lock:
             return dict(self.counts)
+
+
+class DropCounter(_BurstCounter):
+    """Counts malformed payloads per key; logs the first of each burst and the burst's size."""
+
+    def __init__(self, node_name: str) -> None:
+        super().__init__(
+            node_name,
+            "%s: dropped a malformed payload on %s: %s",
+            "%s: %d more malformed payloads were dropped on %s",
+            traceback=False,
+        )
+
+    def drop(self, key: str, error: Exception) -> None:
+        self.count(key, error)
+
+
+class FailureCounter(_BurstCounter):
+    """Counts computations that raised, per trigger (or handler); logs the first of each burst
+    with its traceback, and the burst's size. A failure is a fault of the service, not of its
+    input: it is told apart from a dropped payload in the log and in :meth:`Node.info`."""
+
+    def __init__(self, node_name: str) -> None:
+        super().__init__(
+            node_name, "%s: %s failed: %s", "%s: %d more failures of %s", traceback=True
+        )
+
+    def fail(self, name: str, error: Exception) -> None:
+        self.count(name, error)
 
 
 # --- publishers and the node ------------------------------------------------------------------
@@ -172,11 +208,20 @@ class Publisher:
         self._pub.put(msg.encode())
 
 
+@dataclass(frozen=True)
+class _Trigger:
+    """A stage's computation and what to publish instead when it fails (None: nothing)."""
+
+    name: str
+    fn: Callable[[], None]
+    fallback: Callable[[], None] | None = None
+
+
 @dataclass(order=True)
 class _Timer:
     due: float
     period: float = field(compare=False)
-    fn: Callable[[], None] = field(compare=False)
+    trigger: _Trigger = field(compare=False)
 
 
 class Node:
@@ -197,6 +242,7 @@ class Node:
         self.namespace = check_namespace(namespace)
         self.clock_mode = clock_mode
         self.drops = DropCounter(name)
+        self.failures = FailureCounter(name)
         self.now_ns = 0  # sim time of the latest NS/clock
         self.tick_ns = 0  # the tick a trigger computes for: lockstep's tick, else now_ns
         self.clock: Clock | None = None
@@ -205,7 +251,8 @@ class Node:
         self._handlers: dict[str, list[Callable[[Any], None]]] = {}
         self._latest: dict[str, Message] = {}
         self._latest_lock = threading.Lock()
-        self._gates: list[tuple[TickGate, Callable[[], None]]] = []
+        self._gates: list[tuple[TickGate, _Trigger]] = []
+        self._topic_triggers: dict[str, list[_Trigger]] = {}  # realtime: after the handlers
         self._timers: list[_Timer] = []
         self._declared: list[Any] = []
         self._publishes: list[str] = []
@@ -252,24 +299,35 @@ class Node:
         period_s: float | None = None,
         when: Due = every_tick,
         needs: Mapping[str, Due] | None = None,
+        fallback: Callable[[], None] | None = None,
+        name: str | None = None,
     ) -> None:
         """Run ``fn`` when a stage computes.
 
         Realtime: after the handlers of each message of ``topics``, and every ``period_s`` of
         wall time. Lockstep: once per tick at which ``when`` is due, after every input of
         ``needs`` due at that tick has arrived (see :mod:`common.lockstep`).
+
+        When ``fn`` raises, the failure is counted under ``name`` (default: ``fn``'s name) and
+        ``fallback`` runs in its place for that tick (a safe output; None: publish nothing).
         """
+        trigger = _Trigger(name or getattr(fn, "__name__", type(fn).__name__), fn, fallback)
         if self.lockstep:
             gate = TickGate(when, needs or {})
-            self._gates.append((gate, fn))
+            self._gates.append((gate, trigger))
             for topic in gate.inputs:
-                if topic not in self._handlers:
-                    self.on(topic, lambda _msg: None)
+                self._subscribe_once(topic)
             return
         for topic in topics:
-            self.on(topic, lambda _msg: fn())
+            self._subscribe_once(topic)
+            self._topic_triggers.setdefault(topic, []).append(trigger)
         if period_s is not None:
-            heapq.heappush(self._timers, _Timer(time.monotonic() + period_s, period_s, fn))
+            heapq.heappush(self._timers, _Timer(time.monotonic() + period_s, period_s, trigger))
+
+    def _subscribe_once(self, topic: str) -> None:
+        """Subscribe ``topic`` for a trigger, unless a handler already did."""
+        if topic not in self._handlers:
+            self.on(topic, lambda _msg: None)
 
     # receiving
 
@@ -300,34 +358,54 @@ class Node:
         self._dispatch(topic, msg)
 
     def _dispatch(self, topic: str, msg: Any) -> None:
-        try:
-            for handler in self._handlers[topic]:
+        key = TOPICS[topic].key(self.namespace)
+        for handler in self._handlers[topic]:
+            try:
                 handler(msg)
-        except (ValueError, KeyError, IndexError) as exc:
-            # A message that decodes but lacks what its handler needs (a JointState without
-            # the head's joint): malformed all the same, dropped and counted.
-            self.drops.drop(TOPICS[topic].key(self.namespace), exc)
-            return
+            except (ValueError, KeyError, IndexError) as exc:
+                # A message that decodes but lacks what its handler needs (a JointState without
+                # the head's joint): malformed all the same, dropped and counted.
+                self.drops.drop(key, exc)
+                return
+            except Exception as exc:  # a handler's bug: counted, the node goes on
+                self.failures.fail(key, exc)
+                return
+        for trigger in self._topic_triggers.get(topic, ()):
+            self._run(trigger)
         if not self._gates or topic == "clock":
             return
         stamp = _stamp_ns(msg)
-        for gate, fn in self._gates:
+        for gate, trigger in self._gates:
             if topic in gate.inputs:
                 for tick in gate.arrived(topic, stamp):
-                    self._fire(tick, fn)
+                    self._fire(tick, trigger)
 
     def _on_clock(self, clock: Clock) -> None:
         self.clock = clock
         self.now_ns = clock.ns
         if not self.lockstep:
             self.tick_ns = clock.ns
-        for gate, fn in self._gates:
+        for gate, trigger in self._gates:
             for tick in gate.clock(clock):
-                self._fire(tick, fn)
+                self._fire(tick, trigger)
 
-    def _fire(self, tick: Clock, fn: Callable[[], None]) -> None:
+    def _fire(self, tick: Clock, trigger: _Trigger) -> None:
         self.tick_ns = tick.ns
-        fn()
+        self._run(trigger)
+
+    def _run(self, trigger: _Trigger) -> None:
+        """Run a computation; when it raises, count the failure and run its fallback instead,
+        the same whatever fired it."""
+        try:
+            trigger.fn()
+        except Exception as exc:  # a failed computation must not stop the node
+            self.failures.fail(trigger.name, exc)
+            if trigger.fallback is None:
+                return
+            try:
+                trigger.fallback()
+            except Exception as fallback_exc:
+                self.failures.fail(f"{trigger.name} (fallback)", fallback_exc)
 
     # life
 
@@ -341,6 +419,7 @@ class Node:
             "subscribes": sorted(TOPICS[t].key(self.namespace) for t in self._handlers),
             "publishes": sorted(self._publishes),
             "dropped": self.drops.snapshot(),
+            "failed": self.failures.snapshot(),
             **self._info,
         }
 
@@ -389,7 +468,7 @@ class Node:
         now = time.monotonic()
         while self._timers and self._timers[0].due <= now:
             timer = heapq.heappop(self._timers)
-            timer.fn()
+            self._run(timer.trigger)
             # Keep the phase; after a long stall, skip the missed periods instead of bursting.
             timer.due = max(timer.due + timer.period, now)
             heapq.heappush(self._timers, timer)

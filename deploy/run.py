@@ -98,15 +98,17 @@ def start_services(processes: Processes, commands: dict[str, list[str]], config:
     processes.start("composed", [*COMPOSE_ENTRY, "--spec", str(spec)])
 
 
-def query_dropped(session: zenoh.Session, namespace: str) -> dict[str, int]:
-    """Each live service's count of malformed payloads dropped (from its info queryable)."""
-    dropped = {}
+def query_counts(session: zenoh.Session, namespace: str) -> tuple[dict[str, int], dict[str, int]]:
+    """Each live service's count of malformed payloads dropped and of computations that
+    failed (from its info queryable)."""
+    dropped, failed = {}, {}
     for reply in session.get(info_key(namespace, "*"), timeout=2.0):
         if reply.ok is None:
             continue
         info = json.loads(reply.ok.payload.to_bytes())
         dropped[info["name"]] = sum(info.get("dropped", {}).values())
-    return dropped
+        failed[info["name"]] = sum(info.get("failed", {}).values())
+    return dropped, failed
 
 
 def progress_line(snapshot: dict[str, Any]) -> str:
@@ -158,6 +160,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
         dropped: dict[str, int] = {}
+        failed: dict[str, int] = {}
         rss_mb: dict[str, float] = {}
         try:
             start_services(processes, commands, config)
@@ -168,7 +171,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
                 raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
             timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
             outcome = watch(recorder, processes, timeout_s, wake, config.progress, config.cancel)
-            dropped = query_dropped(session, config.namespace)
+            dropped, failed = query_counts(session, config.namespace)
             rss_mb = processes.peak_rss_mb()
         except (KeyboardInterrupt, StopRequested):
             error = "interrupted"
@@ -196,6 +199,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         rss_mb=rss_mb,
         error=error,
     )
+    result["failed_computations"] = failed  # beside dropped_messages: a fault, not an input
     (config.out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     write_trace(config.out / "trace.csv", recorder.record)
     if config.report:

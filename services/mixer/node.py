@@ -2,7 +2,13 @@
 NS/ibvs/vf and NS/scan_raw (its guard) → NS/mobile_base_controller/cmd_vel,
 NS/head_controller/command, NS/mix/mode and NS/mix/status, at rate_hz (thesis §3.2, App. F;
 SPEC §3.4). Realtime: on its own timer; lockstep: once per tick, when every input due at that
-tick has arrived."""
+tick has arrived.
+
+A tick whose computation fails (counted in the node's ``failed``) publishes a stop for that
+tick instead: zero cmd_vel and the head held at its measured angle, as for a stale input, and
+the last mode, so the sim never steps on, nor waits out its deadline on, the last command while
+nobody decides the next one (its base would keep driving), and lockstep goes on. No status is
+published for it: nothing was decided."""
 
 from __future__ import annotations
 
@@ -32,6 +38,7 @@ from common.messages import (
 from common.node import Node, Service, add_target_arg, run_service
 from common.odometry import Odometry
 from common.robot import load_robot
+from common.topics import MODE_IBVS
 from services.mixer.criteria import (
     PARAMS_FILE,
     Goal,
@@ -75,6 +82,7 @@ class Latest:
     scan_stamp_ns: int = -1  # of the spiral command in hand: the scan it came from
     image_stamp_ns: int = -1  # of the IBVS command in hand: the image it came from
     state: MixerState = field(default_factory=MixerState)
+    mode: int = MODE_IBVS  # the last mode published
 
 
 def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
@@ -138,11 +146,22 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         limit = round(params.input_timeout_s * NS_PER_S)
         return any(now_ns - heard.get(topic, 0) > limit for topic in INPUTS)
 
+    def dt_s() -> float:
+        return node.clock.period_ns / NS_PER_S if node.lockstep else params.period_s
+
+    def publish_commands(header: Header, head_target: float, v: float, omega: float) -> None:
+        # The commands first: the sim (in lockstep) waits for them to take its next step.
+        point = JointTrajectoryPoint([head_target, 0.0], [], Time.from_s(dt_s()))
+        outputs["head_command"].put(
+            JointTrajectory(header, [robot.head_pan_joint, robot.head_tilt_joint], [point])
+        )
+        outputs["cmd_vel"].put(Twist.planar(header, v, omega))
+        outputs["mix_mode"].put(Int32(header, latest.mode))
+
     def tick() -> None:
         if latest.odometry is None:
             return  # no joint state yet: the head's angle is unknown, send nothing
         stamp_ns = node.tick_ns
-        dt_s = node.clock.period_ns / NS_PER_S if node.lockstep else params.period_s
         inputs = MixerInputs(
             stamp_ns / NS_PER_S,
             latest.ibvs_cmd,
@@ -154,18 +173,13 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             latest.visible,
             latest.odometry,
             latest.points,
-            dt_s,
+            dt_s(),
             stale(stamp_ns),
         )
         latest.state, out = step(latest.state, inputs, params, goal, robot)
+        latest.mode = out.mode
         header = Header.at(stamp_ns)
-        # The commands first: the sim (in lockstep) waits for them to take its next step.
-        point = JointTrajectoryPoint([out.head_target, 0.0], [], Time.from_s(dt_s))
-        outputs["head_command"].put(
-            JointTrajectory(header, [robot.head_pan_joint, robot.head_tilt_joint], [point])
-        )
-        outputs["cmd_vel"].put(Twist.planar(header, out.v, out.omega))
-        outputs["mix_mode"].put(Int32(header, out.mode))
+        publish_commands(header, out.head_target, out.v, out.omega)
         outputs["mix_status"].put(
             MixStatus(
                 header,
@@ -182,6 +196,11 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             )
         )
 
+    def stop_tick() -> None:
+        """The failed tick's safe output (see the module's docstring)."""
+        if latest.odometry is not None:
+            publish_commands(Header.at(node.tick_ns), latest.head_pan, 0.0, 0.0)
+
     handlers = {
         "ibvs_cmd": on_ibvs,
         "spiral_cmd": on_spiral,
@@ -196,6 +215,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         node.on(topic, lambda msg, topic=topic: heard.__setitem__(topic, msg.header.stamp.ns))
     node.trigger(
         tick,
+        fallback=stop_tick,
         topics=COMMANDS,  # realtime: at once on a new command too (latency), not only the timer
         period_s=params.period_s,
         when=every_tick,

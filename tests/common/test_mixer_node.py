@@ -1,0 +1,206 @@
+"""The mixer as a node on real Zenoh, its inputs published by the test (issue 18): a failed
+tick publishes a stop; a sim restarted at t = 0 resets the mixer; in realtime an input is judged
+stale by the wall-clock age of its arrival, not only by the sim clock that queues with it."""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+import zenoh
+
+from common.liveliness import Liveliness
+from common.messages import (
+    NS_PER_S,
+    Clock,
+    Float32MultiArray,
+    Header,
+    Int32,
+    JointState,
+    JointTrajectory,
+    LaserScan,
+    Message,
+    Time,
+    Twist,
+)
+from common.node import Node
+from common.robot import load_robot
+from common.topics import TOPICS
+from deploy.launch import client_config
+from services.mixer import node as mixer_node
+from sim_bridge.scenario import resolve
+
+WAIT_S = 10.0
+PERIOD_NS = 10_000_000  # the sim's control tick
+INPUT_TIMEOUT_S = 0.5
+ROBOT = load_robot()
+SCAN_BEAMS = 61
+SCAN_HALF_FOV_RAD = 1.9
+
+
+def inputs_at(stamp_ns: int) -> dict[str, Message]:
+    """Every input of the mixer, stamped ``stamp_ns``: the tag lost, no obstacle."""
+    header = Header.at(stamp_ns)
+    joints = [ROBOT.head_pan_joint, ROBOT.head_tilt_joint, ROBOT.wheel_left_joint]
+    joints.append(ROBOT.wheel_right_joint)
+    increment = 2 * SCAN_HALF_FOV_RAD / (SCAN_BEAMS - 1)
+    scan = LaserScan(
+        header,
+        -SCAN_HALF_FOV_RAD,
+        SCAN_HALF_FOV_RAD,
+        increment,
+        0.0,
+        1 / 15,
+        0.05,
+        10.0,
+        np.full(SCAN_BEAMS, np.inf, np.float32),
+    )
+    return {
+        "ibvs_cmd": Float32MultiArray(header, [math.nan] * 3),
+        "vf": Float32MultiArray(header, [math.nan] * 8),
+        "spiral_cmd": Float32MultiArray(header, [0.0, 0.0, 0.0]),
+        "spiral_center": Float32MultiArray(header, [math.nan, math.nan]),
+        "nb_obst": Int32(header, 0),
+        "scan": scan,
+        "joint_states": JointState(header, joints, [0.0] * len(joints)),
+    }
+
+
+@dataclass
+class Heard:
+    """What the mixer published, by topic, and a condition to wait on."""
+
+    messages: dict[str, list[Message]] = field(default_factory=dict, repr=False)
+    changed: threading.Condition = field(default_factory=threading.Condition, repr=False)
+
+    def add(self, topic: str, msg: Message) -> None:
+        with self.changed:
+            self.messages.setdefault(topic, []).append(msg)
+            self.changed.notify_all()
+
+    def until(self, condition: Callable[[dict[str, list[Message]]], bool]) -> bool:
+        with self.changed:
+            return self.changed.wait_for(lambda: condition(self.messages), WAIT_S)
+
+
+@dataclass
+class Mixer:
+    node: Node
+    heard: Heard
+    publish: Callable[[str, Message], None]
+
+
+class FakeWallClock:
+    """A monotonic clock the test moves by hand."""
+
+    def __init__(self) -> None:
+        self.now_s = 1000.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+@pytest.fixture
+def mixer(router, namespace, client) -> Iterator[Callable[[str], Mixer]]:
+    """``mixer(clock_mode)``: the real mixer node, built and spinning, with the test's
+    publishers of its inputs and subscribers of its outputs."""
+    started: list[tuple[Node, threading.Event, threading.Thread, list]] = []
+    sessions: list[zenoh.Session] = []
+
+    def start(clock_mode: str) -> Mixer:
+        args = mixer_node.SERVICE.parser().parse_args(
+            [
+                "--target",
+                str(resolve("empty")),
+                "--clock",
+                clock_mode,
+                "--set",
+                f"input_timeout_s={INPUT_TIMEOUT_S}",
+            ]
+        )
+        params = mixer_node.SERVICE.load_params(args)
+        session = zenoh.open(client_config(router))
+        sessions.append(session)
+        node = Node("mixer", session, namespace, clock_mode)
+        node.monotonic = FakeWallClock()
+        mixer_node.build(node, params, args)
+        heard = Heard()
+        subs = [
+            client.declare_subscriber(
+                TOPICS[topic].key(namespace),
+                lambda sample, topic=topic: heard.add(
+                    topic, TOPICS[topic].decode(sample.payload.to_bytes())
+                ),
+            )
+            for topic in ("cmd_vel", "head_command", "mix_mode", "mix_status")
+        ]
+        pubs = {
+            topic: client.declare_publisher(
+                TOPICS[topic].key(namespace), congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            for topic in (*mixer_node.INPUTS, "clock")
+        }
+        stop = threading.Event()
+        thread = threading.Thread(target=node.spin, args=(stop,), daemon=True)
+        thread.start()
+        started.append((node, stop, thread, subs))
+        liveliness = Liveliness(client, namespace)
+        assert not liveliness.wait_for(["mixer"], WAIT_S)
+        liveliness.close()
+        return Mixer(node, heard, lambda topic, msg: pubs[topic].put(msg.encode()))
+
+    yield start
+    for node, stop, thread, subs in started:
+        stop.set()
+        thread.join(WAIT_S)
+        node.close()
+        for sub in subs:
+            sub.undeclare()
+    for session in sessions:
+        session.close()
+
+
+def publish_tick(m: Mixer, stamp_ns: int, topics: tuple[str, ...] = mixer_node.INPUTS) -> None:
+    m.publish("clock", Clock(Time.from_ns(stamp_ns), stamp_ns // PERIOD_NS, PERIOD_NS, True, True))
+    for topic, msg in inputs_at(stamp_ns).items():
+        if topic in topics:
+            m.publish(topic, msg)
+
+
+def status_at(stamp_ns: int, controller: Callable[[str], bool]):
+    def condition(messages: dict[str, list[Message]]) -> bool:
+        return any(
+            s.header.stamp.ns == stamp_ns and controller(s.controller)
+            for s in messages.get("mix_status", [])
+        )
+
+    return condition
+
+
+def test_a_failed_mixer_tick_publishes_a_stop_for_that_tick(mixer, monkeypatch) -> None:
+    """Item 2: the tick's computation raises; the sim still gets this tick's commands, a stop
+    (zero cmd_vel, the head held where it is), and the spiral its mode, so lockstep goes on."""
+
+    def broken_step(*_args, **_kwargs):
+        raise ZeroDivisionError("a bug in the criteria")
+
+    monkeypatch.setattr(mixer_node, "step", broken_step)
+    m = mixer("lockstep")
+    publish_tick(m, 0)
+
+    def commands_at_zero(messages: dict[str, list[Message]]) -> bool:
+        return all(
+            any(msg.header.stamp.ns == 0 for msg in messages.get(topic, []))
+            for topic in ("cmd_vel", "head_command", "mix_mode")
+        )
+
+    assert m.heard.until(commands_at_zero), "no commands for the failed tick"
+    twist: Twist = m.heard.messages["cmd_vel"][0]
+    head: JointTrajectory = m.heard.messages["head_command"][0]
+    assert (twist.linear.x, twist.angular.z) == (0.0, 0.0)
+    assert head.target_of(ROBOT.head_pan_joint) == 0.0  # where the joint state says it is
+    assert m.node.info()["failed"] == {"tick": 1}
