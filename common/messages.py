@@ -390,9 +390,12 @@ class LaserScan(Message):
 
 @dataclass(slots=True)
 class Image(Message):
-    """sensor_msgs/Image; ``data`` as uint8 binary, row-major, ``step`` bytes a row."""
+    """sensor_msgs/Image; ``data`` as binary, row-major, ``step`` bytes a row: uint8 colour or
+    mono, or ``32FC1`` depth (float32 little-endian metres, REP 118)."""
 
-    CHANNELS: ClassVar[dict[str, int]] = {"rgb8": 3, "bgr8": 3, "mono8": 1}
+    DEPTH_ENCODING: ClassVar[str] = "32FC1"
+    CHANNELS: ClassVar[dict[str, int]] = {"rgb8": 3, "bgr8": 3, "mono8": 1, DEPTH_ENCODING: 1}
+    DTYPES: ClassVar[dict[str, str]] = {DEPTH_ENCODING: "<f4"}  # the rest are uint8
 
     header: Header = field(default_factory=Header)
     height: int = 0
@@ -403,14 +406,20 @@ class Image(Message):
     data: bytes = b""
 
     @classmethod
+    def bytes_per_pixel(cls, encoding: str) -> int:
+        return cls.CHANNELS[encoding] * np.dtype(cls.DTYPES.get(encoding, np.uint8)).itemsize
+
+    @classmethod
     def from_array(cls, header: Header, pixels: np.ndarray, encoding: str = "rgb8") -> Image:
+        pixels = np.ascontiguousarray(pixels, dtype=cls.DTYPES.get(encoding, np.uint8))
         height, width = pixels.shape[:2]
         return cls(header, height, width, encoding, 0, pixels.strides[0], pixels.tobytes())
 
     def to_array(self) -> np.ndarray:
         channels = self.CHANNELS[self.encoding]
         shape = (self.height, self.width, channels) if channels > 1 else (self.height, self.width)
-        return np.frombuffer(self.data, np.uint8).reshape(shape)
+        dtype = self.DTYPES.get(self.encoding, np.uint8)
+        return np.frombuffer(self.data, dtype).reshape(shape)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -430,16 +439,16 @@ class Image(Message):
             raise r.fail("encoding", f"expected one of {sorted(cls.CHANNELS)}, got {encoding!r}")
         height, width = r.int("height", minimum=1), r.int("width", minimum=1)
         step = r.int("step", minimum=0)
-        if step != width * cls.CHANNELS[encoding]:
-            raise r.fail("step", f"expected width*channels = {width * cls.CHANNELS[encoding]}")
+        if step != width * cls.bytes_per_pixel(encoding):
+            raise r.fail(
+                "step",
+                f"expected width * bytes per pixel = {width * cls.bytes_per_pixel(encoding)}",
+            )
+        is_bigendian = r.int("is_bigendian")
+        if is_bigendian and encoding in cls.DTYPES:
+            raise r.fail("is_bigendian", f"expected 0 (little-endian) for {encoding}")
         return cls(
-            _header(r),
-            height,
-            width,
-            encoding,
-            r.int("is_bigendian"),
-            step,
-            r.binary("data", height * step),
+            _header(r), height, width, encoding, is_bigendian, step, r.binary("data", height * step)
         )
 
 

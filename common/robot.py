@@ -50,6 +50,8 @@ class Robot:
     camera_cy_px: float
     camera_z_m: float
     camera_rate_hz: float
+    depth_range_min_m: float
+    depth_range_max_m: float
 
     def check(self) -> None:
         params.positive(
@@ -63,7 +65,13 @@ class Robot:
             "camera_rate_hz",
             "max_linear_mps",
             "max_angular_radps",
+            "depth_range_min_m",
         )
+        if not self.depth_range_min_m < self.depth_range_max_m:
+            raise params.ParamError(
+                "parameters 'depth_range_min_m', 'depth_range_max_m': expected min < max, got "
+                f"{self.depth_range_min_m!r}, {self.depth_range_max_m!r}"
+            )
 
     @property
     def head_pan_limit_rad(self) -> float:

@@ -106,6 +106,37 @@ class Camera:
         self._renderer.close()
 
 
+class DepthCamera:
+    """The head camera's registered depth (an RGB-D camera's, as the Xtion's
+    ``depth_registered``): the same camera, pose and intrinsics, rendered in MuJoCo's depth mode
+    as z-depth (m, along the optical axis, REP 118), ``32FC1``, NaN outside the sensor's range
+    of use (``robot.toml``). It sees the obstacles and the floor, not the tag plate, which
+    floats at camera height with no stand and which the laser skips too. Call :meth:`close`."""
+
+    def __init__(self, model: mujoco.MjModel, robot: Robot) -> None:
+        self._renderer = mujoco.Renderer(model, robot.camera_height_px, robot.camera_width_px)
+        self._renderer.enable_depth_rendering()
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[:] = 0
+        self._option.geomgroup[[world.OBSTACLE_GROUP, world.FLOOR_GROUP]] = 1
+        self._camera = model.camera(robot_mjcf.CAMERA).id
+        self._range = (robot.depth_range_min_m, robot.depth_range_max_m)
+
+    def depth_m(self, data: mujoco.MjData) -> np.ndarray:
+        """The (H, W) float32 z-depth (m) of the current state; NaN out of range."""
+        self._renderer.update_scene(data, self._camera, self._option)
+        depth = self._renderer.render()
+        depth[(depth < self._range[0]) | (depth > self._range[1])] = np.nan
+        return depth
+
+    def image(self, data: mujoco.MjData, stamp_ns: int) -> Image:
+        header = Header.at(stamp_ns, robot_mjcf.CAMERA_FRAME)
+        return Image.from_array(header, self.depth_m(data), Image.DEPTH_ENCODING)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+
 class Joints:
     """Every joint of the robot by name: the head's pan and tilt, both wheels; position (rad),
     velocity (rad/s) and actuator effort (N·m)."""

@@ -26,20 +26,22 @@ from sim_bridge import robot as robot_mjcf
 from sim_bridge.actuation import BaseDrive, HeadDrive
 from sim_bridge.params import SimParams
 from sim_bridge.scenario import Scenario
-from sim_bridge.sensors import Camera, Joints, Laser
+from sim_bridge.sensors import Camera, DepthCamera, Joints, Laser
 from sim_bridge.truth import Truth
 from sim_bridge.world import build_model
 
 
 @dataclass(frozen=True)
 class Tick:
-    """The messages of one control tick; ``scan`` and ``image`` are None when not due."""
+    """The messages of one control tick; ``scan``, ``image`` and ``depth`` are None when not
+    due (the depth is rendered at the scan's ticks, when the sim renders it at all)."""
 
     clock: Clock
     joint_states: JointState
     scan: LaserScan | None
     image: Image | None
     truth: SimTruth
+    depth: Image | None = None
 
 
 class _Schedule:
@@ -61,11 +63,18 @@ class _Schedule:
 class Simulation:
     """A scenario's world with the robot at its start pose.
 
-    ``camera=False`` skips the renderer (no images), for physics-only uses. Call
-    :meth:`close` (or use it as a context manager) to free the renderer."""
+    ``camera=False`` skips the renderer (no images), for physics-only uses; ``depth=True`` also
+    renders the head camera's depth at each scan. Call :meth:`close` (or use it as a context
+    manager) to free the renderers."""
 
     def __init__(
-        self, scenario: Scenario, robot: Robot, params: SimParams, *, camera: bool = True
+        self,
+        scenario: Scenario,
+        robot: Robot,
+        params: SimParams,
+        *,
+        camera: bool = True,
+        depth: bool = False,
     ) -> None:
         self.scenario = scenario
         self.robot = robot
@@ -79,6 +88,7 @@ class Simulation:
         self._head = HeadDrive(robot, scenario.robot.head_rad)
         self._laser = Laser(self.model, robot, params)
         self._camera = Camera(self.model, robot) if camera else None
+        self._depth = DepthCamera(self.model, robot) if depth else None
         self._joints = Joints(self.model, robot)
         self._truth = Truth(self.model, robot, params)
         self._scan_schedule = _Schedule(robot.laser_rate_hz)
@@ -155,10 +165,11 @@ class Simulation:
         image = None
         if self._camera is not None and self._image_schedule.due(now):
             image = self.render_image()
+        depth = self.render_depth() if scan is not None and self._depth is not None else None
         clock = Clock(
             Time.from_ns(now), self._tick, self._period_ns, scan is not None, image is not None
         )
-        return Tick(clock, self.joint_states(), scan, image, self.truth())
+        return Tick(clock, self.joint_states(), scan, image, self.truth(), depth)
 
     # --- sensors, usable alone --------------------------------------------------------------
 
@@ -175,6 +186,12 @@ class Simulation:
         if self._camera is None:
             raise RuntimeError("this Simulation was made with camera=False")
         return self._camera.image(self.data, self.time_ns)
+
+    def render_depth(self) -> Image:
+        """The head camera's depth (``32FC1``, m) of the current state."""
+        if self._depth is None:
+            raise RuntimeError("this Simulation was made with depth=False")
+        return self._depth.image(self.data, self.time_ns)
 
     def joint_states(self) -> JointState:
         return self._joints.state(self.data, self.time_ns)
@@ -202,6 +219,9 @@ class Simulation:
         if self._camera is not None:
             self._camera.close()
             self._camera = None
+        if self._depth is not None:
+            self._depth.close()
+            self._depth = None
 
     def __enter__(self) -> Simulation:
         return self

@@ -31,6 +31,16 @@ class CameraMount:
     delta_m: float  # the pan axis ahead of the base centre
     z_m: float  # the optical centre above the floor
 
+    @classmethod
+    def of(cls, robot: Robot) -> CameraMount:
+        return cls(
+            robot.camera_f_px,
+            robot.camera_cx_px,
+            robot.camera_cy_px,
+            robot.head_delta_m,
+            robot.camera_z_m,
+        )
+
 
 @dataclass(frozen=True)
 class LaserGeometry:
@@ -40,6 +50,15 @@ class LaserGeometry:
     angle_min: float
     angle_increment: float
     beams: int
+
+    @classmethod
+    def of(cls, robot: Robot) -> LaserGeometry:
+        return cls(
+            robot.laser_x_m,
+            robot.laser_angle_min_rad,
+            robot.laser_angle_increment_rad,
+            robot.laser_beams,
+        )
 
 
 def depth_points(

@@ -23,12 +23,8 @@ from services.laser_processing.depth import (
 )
 
 ROBOT = load_robot()
-MOUNT = CameraMount(
-    ROBOT.camera_f_px, ROBOT.camera_cx_px, ROBOT.camera_cy_px, ROBOT.head_delta_m, ROBOT.camera_z_m
-)
-LASER = LaserGeometry(
-    ROBOT.laser_x_m, ROBOT.laser_angle_min_rad, ROBOT.laser_angle_increment_rad, ROBOT.laser_beams
-)
+MOUNT = CameraMount.of(ROBOT)
+LASER = LaserGeometry.of(ROBOT)
 FLOOR_MARGIN_M = 0.05
 TOP_Z_M = (0.71, 0.75)  # a table top's underside and top surface
 SHELF_Z_M = (1.5, 1.55)  # a shelf above the robot (1.2 m): not an obstacle to it
