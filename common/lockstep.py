@@ -6,6 +6,9 @@ sampled (``scan``, ``image``). A stage declares when it fires (``when``: the tic
 Because stamps propagate from the sensor sample, "vf for tick t has arrived" is "a vf stamped
 >= t has arrived", and the stage's output for t depends only on the inputs up to t: two runs of a
 scenario compute the same commands, whatever the processes' timing.
+
+A sim that restarts counts from tick 0 again: the node calls :meth:`TickGate.reset` when its
+clock goes back, so the new episode's ticks never fire on the last episode's stamps.
 """
 
 from __future__ import annotations
@@ -78,12 +81,26 @@ class TickGate:
             self._seen[topic] = stamp_ns
         return self._ready()
 
+    def reset(self) -> None:
+        """Forget the pending ticks and the stamps seen: a new episode starts."""
+        self._pending.clear()
+        self._seen.clear()
+
+    def missing(self) -> list[str]:
+        """The inputs the oldest pending tick still waits for (none pending: none), sorted.
+        Safe to call from another thread (a diagnosis), if not exact while ticks arrive."""
+        try:
+            oldest = self._pending[0]
+        except IndexError:
+            return []
+        return sorted(topic for topic in self._needs if not self._has(topic, oldest))
+
+    def _has(self, topic: str, clock: Clock) -> bool:
+        stamp = self._needs[topic](clock)
+        return stamp is None or self._seen.get(topic, -1) >= stamp
+
     def _complete(self, clock: Clock) -> bool:
-        for topic, due in self._needs.items():
-            stamp = due(clock)
-            if stamp is not None and self._seen.get(topic, -1) < stamp:
-                return False
-        return True
+        return all(self._has(topic, clock) for topic in self._needs)
 
     def _ready(self) -> list[Clock]:
         ready = []

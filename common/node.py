@@ -12,6 +12,11 @@ whatever fired it (a topic, a timer, the clock, the lockstep gate), is a *failur
 its traceback once per burst, counted per trigger in ``info()["failed"]``, and the trigger's
 ``fallback`` (a safe output) runs for that tick instead; the node goes on.
 
+Episodes: a sim that restarts (``up`` restarts it when it dies) counts from 0 again. A clock
+that does not move forward is a new episode: the node resets its lockstep gates and its time
+and calls each hook registered with :meth:`Node.on_new_episode`, where a service resets what
+it latched (arrival, a spiral's d(0), a tracked tag).
+
 A service is ``build(node, params, args)``: it declares handlers with :meth:`Node.on`, outputs
 with :meth:`Node.publisher` and its computation with :meth:`Node.trigger`; :func:`run_service`
 parses the flags, loads the parameters and spins until SIGINT or SIGTERM. A service that drives
@@ -33,7 +38,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +46,7 @@ import zenoh
 
 from common import params as params_mod
 from common.lockstep import Due, TickGate, every_tick
-from common.messages import Clock, Message, MessageError
+from common.messages import NS_PER_S, Clock, Message, MessageError
 from common.topics import (
     DEFAULT_NAMESPACE,
     TOPICS,
@@ -246,10 +251,17 @@ class Node:
         self.now_ns = 0  # sim time of the latest NS/clock
         self.tick_ns = 0  # the tick a trigger computes for: lockstep's tick, else now_ns
         self.clock: Clock | None = None
+        self.episode = 0  # how many times the clock went back (a restarted sim)
+        # The wall clock that stamps each message's arrival (a test may move it by hand), and
+        # the arrival of the message being handled: its age on the wall, not on the sim clock
+        # that comes through the same queue.
+        self.monotonic: Callable[[], float] = time.monotonic
+        self.received_s = 0.0
+        self._episode_hooks: list[Callable[[], None]] = []
         self._info = dict(info or {})
         self._events: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
         self._handlers: dict[str, list[Callable[[Any], None]]] = {}
-        self._latest: dict[str, Message] = {}
+        self._latest: dict[str, tuple[Message, float]] = {}  # topic -> (message, arrival)
         self._latest_lock = threading.Lock()
         self._gates: list[tuple[TickGate, _Trigger]] = []
         self._topic_triggers: dict[str, list[_Trigger]] = {}  # realtime: after the handlers
@@ -335,6 +347,7 @@ class Node:
         key = spec.key(self.namespace)
 
         def on_sample(sample: zenoh.Sample) -> None:
+            arrived_s = self.monotonic()
             try:
                 msg = spec.decode(sample.payload.to_bytes())
             except MessageError as exc:
@@ -342,22 +355,28 @@ class Node:
                 self._events.put(lambda: self.drops.drop(key, error))
                 return
             if not latest:
-                self._events.put(lambda: self._dispatch(spec.name, msg))
+                self._events.put(lambda: self._dispatch(spec.name, msg, arrived_s))
                 return
             with self._latest_lock:
                 pending = spec.name in self._latest
-                self._latest[spec.name] = msg
+                self._latest[spec.name] = (msg, arrived_s)
             if not pending:
                 self._events.put(lambda: self._dispatch_latest(spec.name))
 
         self._declared.append(self.session.declare_subscriber(key, on_sample))
 
+    def deliver(self, topic: str, msg: Message) -> None:
+        """Handle ``msg`` of ``topic`` at once on the calling thread, as if it had arrived now:
+        for tests and replays, with the node not spinning (or from its dispatch thread)."""
+        self._dispatch(topic, msg, self.monotonic())
+
     def _dispatch_latest(self, topic: str) -> None:
         with self._latest_lock:
-            msg = self._latest.pop(topic)
-        self._dispatch(topic, msg)
+            msg, arrived_s = self._latest.pop(topic)
+        self._dispatch(topic, msg, arrived_s)
 
-    def _dispatch(self, topic: str, msg: Any) -> None:
+    def _dispatch(self, topic: str, msg: Any, arrived_s: float) -> None:
+        self.received_s = arrived_s
         key = TOPICS[topic].key(self.namespace)
         for handler in self._handlers[topic]:
             try:
@@ -380,7 +399,14 @@ class Node:
                 for tick in gate.arrived(topic, stamp):
                     self._fire(tick, trigger)
 
+    def on_new_episode(self, hook: Callable[[], None]) -> None:
+        """Call ``hook()`` on the dispatch thread when a new episode starts (the clock went
+        back: the sim restarted), before the new clock's ticks fire: reset the service's state."""
+        self._episode_hooks.append(hook)
+
     def _on_clock(self, clock: Clock) -> None:
+        if self.clock is not None and clock.ns <= self.clock.ns:
+            self._new_episode(clock)
         self.clock = clock
         self.now_ns = clock.ns
         if not self.lockstep:
@@ -388,6 +414,20 @@ class Node:
         for gate, trigger in self._gates:
             for tick in gate.clock(clock):
                 self._fire(tick, trigger)
+
+    def _new_episode(self, clock: Clock) -> None:
+        log.warning(
+            "%s: the clock went back from %.3f s to %.3f s (the sim restarted): a new episode",
+            self.name,
+            self.now_ns / NS_PER_S,
+            clock.ns / NS_PER_S,
+        )
+        self.episode += 1
+        self.now_ns = self.tick_ns = 0
+        for gate, _ in self._gates:
+            gate.reset()
+        for hook in self._episode_hooks:
+            self._run(_Trigger(getattr(hook, "__name__", type(hook).__name__), hook))
 
     def _fire(self, tick: Clock, trigger: _Trigger) -> None:
         self.tick_ns = tick.ns
@@ -420,6 +460,7 @@ class Node:
             "publishes": sorted(self._publishes),
             "dropped": self.drops.snapshot(),
             "failed": self.failures.snapshot(),
+            "episode": self.episode,
             **self._info,
         }
 
@@ -480,6 +521,14 @@ class Node:
         for entity in reversed(self._declared):
             entity.undeclare()
         self._declared.clear()
+
+
+def restore_defaults(state: Any) -> None:
+    """Set every field of the dataclass instance ``state`` back to its default (a service's
+    state at a new episode), in place: the closures that hold it keep holding it."""
+    fresh = type(state)()
+    for f in fields(state):
+        setattr(state, f.name, getattr(fresh, f.name))
 
 
 def _stamp_ns(msg: Any) -> int:

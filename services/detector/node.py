@@ -58,6 +58,13 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
         )
         vf_out.put(Float32MultiArray(image.header, features.tolist()))
 
+    def new_episode() -> None:
+        """The sim restarted: the last frame's corners (where to look first) are another
+        episode's."""
+        latest.clear()
+        previous.clear()
+
+    node.on_new_episode(new_episode)
     node.on("image", store, latest=True)
     node.trigger(detect, topics=["image"], when=on_image, needs={"image": on_image})
 

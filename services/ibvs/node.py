@@ -42,6 +42,12 @@ def build(node: Node, params: IbvsParams, args: argparse.Namespace) -> None:
         q_dot = ibvs_command(s, s_star, head["pan"], robot.head_delta_m, params, target.size)
         cmd_out.put(Float32MultiArray(vf.header, q_dot.tolist()))
 
+    def new_episode() -> None:
+        """The sim restarted: forget the features and the head's angle."""
+        head["pan"] = 0.0
+        latest.clear()
+
+    node.on_new_episode(new_episode)
     node.on("joint_states", on_joints)
     node.on("vf", store)
     node.trigger(

@@ -97,6 +97,13 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         for name, point in zip(MARKER_COLOURS, shown, strict=True):
             viz[name].put(marker(header, name, point))
 
+    def new_episode() -> None:
+        """The sim restarted: the remembered O_s and the wheel angles are another episode's."""
+        latest.clear()
+        wheels.clear()
+        memory[0] = ObstacleMemory()
+
+    node.on_new_episode(new_episode)
     node.on("scan", store)
     node.on("joint_states", on_joints)
     node.trigger(

@@ -35,7 +35,7 @@ from common.messages import (
     Time,
     Twist,
 )
-from common.node import Node, Service, add_target_arg, run_service
+from common.node import Node, Service, add_target_arg, restore_defaults, run_service
 from common.odometry import Odometry
 from common.robot import load_robot
 from common.topics import MODE_IBVS
@@ -99,7 +99,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         name: node.publisher(name) for name in ("mix_mode", "mix_status", "head_command", "cmd_vel")
     }
     latest = Latest()
-    heard: dict[str, int] = {}  # each input's latest stamp (ns), to tell a dead stage
+    heard: dict[str, tuple[int, float]] = {}  # input -> (latest stamp ns, its arrival, wall s)
 
     def on_ibvs(msg: Float32MultiArray) -> None:
         latest.ibvs_cmd = np.asarray(msg.data)
@@ -139,12 +139,29 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
 
     def stale(now_ns: int) -> bool:
         """An input older than ``input_timeout_s`` (or never heard once the clock ran that
-        long): its stage died or hangs, and the robot must stop. Never in lockstep, where the
+        long): its stage died or hangs, and the robot must stop. Its age is counted on the sim
+        clock and on the wall clock since it arrived: the clock comes through the same queue
+        as the inputs, so a mixer that lags its queue by seconds, or whose inputs stopped with
+        the clock, would find them fresh by the sim clock alone. Never in lockstep, where the
         tick waits for its inputs."""
         if node.lockstep or params.input_timeout_s <= 0:
             return False
-        limit = round(params.input_timeout_s * NS_PER_S)
-        return any(now_ns - heard.get(topic, 0) > limit for topic in INPUTS)
+        limit_ns = round(params.input_timeout_s * NS_PER_S)
+        wall_s = node.monotonic()
+
+        def too_old(topic: str) -> bool:
+            if topic not in heard:
+                return now_ns > limit_ns
+            stamp_ns, arrived_s = heard[topic]
+            return now_ns - stamp_ns > limit_ns or wall_s - arrived_s > params.input_timeout_s
+
+        return any(too_old(topic) for topic in INPUTS)
+
+    def new_episode() -> None:
+        """The sim restarted: forget every input, the state machine's latches (arrived,
+        target lost, the tag's track, the goal pose) and the stamps heard."""
+        restore_defaults(latest)
+        heard.clear()
 
     def dt_s() -> float:
         return node.clock.period_ns / NS_PER_S if node.lockstep else params.period_s
@@ -201,6 +218,9 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         if latest.odometry is not None:
             publish_commands(Header.at(node.tick_ns), latest.head_pan, 0.0, 0.0)
 
+    def hear(topic: str, stamp_ns: int) -> None:
+        heard[topic] = (stamp_ns, node.received_s)
+
     handlers = {
         "ibvs_cmd": on_ibvs,
         "spiral_cmd": on_spiral,
@@ -212,7 +232,8 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
     }
     for topic, handler in handlers.items():
         node.on(topic, handler)
-        node.on(topic, lambda msg, topic=topic: heard.__setitem__(topic, msg.header.stamp.ns))
+        node.on(topic, lambda msg, topic=topic: hear(topic, msg.header.stamp.ns))
+    node.on_new_episode(new_episode)
     node.trigger(
         tick,
         fallback=stop_tick,

@@ -14,7 +14,7 @@ from common.camera import depth_from_tag
 from common.goal import load_target
 from common.lockstep import every_tick, on_image, on_scan, previous_tick
 from common.messages import Float32MultiArray, Int32, JointState
-from common.node import Node, Service, add_target_arg, run_service
+from common.node import Node, Service, add_target_arg, restore_defaults, run_service
 from common.robot import load_robot
 from common.topics import MODE_IBVS
 from services.spiral.law import (
@@ -59,6 +59,12 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
             inputs.law = latch(params, inputs.d, target_side(inputs))  # App. D: in IBVS mode only
         cmd_out.put(Float32MultiArray(stamp[0], list(spiral_command(inputs, params, robot))))
 
+    def new_episode() -> None:
+        """The sim restarted: forget the inputs and the latched law (d(0), its side)."""
+        restore_defaults(inputs)
+        stamp[0] = None
+
+    node.on_new_episode(new_episode)
     node.on("spiral_center", on_center)
     node.on("vf", on_features)
     node.on("joint_states", on_joints)

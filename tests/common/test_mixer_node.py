@@ -204,3 +204,35 @@ def test_a_failed_mixer_tick_publishes_a_stop_for_that_tick(mixer, monkeypatch) 
     assert (twist.linear.x, twist.angular.z) == (0.0, 0.0)
     assert head.target_of(ROBOT.head_pan_joint) == 0.0  # where the joint state says it is
     assert m.node.info()["failed"] == {"tick": 1}
+
+
+def test_a_restarted_sim_resets_the_mixer_so_a_dead_stage_is_stale_again(mixer) -> None:
+    """Item 5: a sim restarted at t = 0 after 100 s; only the joint states and IBVS come in the
+    new episode. The inputs heard at 100 s must not count as fresh (negative ages)."""
+    m = mixer("realtime")
+    old_ns = 100 * NS_PER_S
+    publish_tick(m, old_ns)
+    assert m.heard.until(status_at(old_ns, lambda c: c != "stale"))
+    new_ns = NS_PER_S  # past input_timeout_s: what has not come by now is stale
+    publish_tick(m, new_ns, topics=("joint_states", "ibvs_cmd"))
+    assert m.heard.until(status_at(new_ns, lambda _c: True))
+    after = [s for s in m.heard.messages["mix_status"] if s.header.stamp.ns == new_ns]
+    assert {s.controller for s in after} == {"stale"}
+    assert m.heard.until(
+        lambda messages: any(
+            t.header.stamp.ns == new_ns and t.linear.x == 0.0 and t.angular.z == 0.0
+            for t in messages.get("cmd_vel", [])
+        )
+    )
+
+
+def test_realtime_staleness_counts_the_wall_time_since_arrival(mixer) -> None:
+    """Suspicion 1: the clock comes through the mixer's queue with its inputs, so a mixer
+    seconds behind (or one whose inputs all stopped with the clock) sees them as fresh by the
+    sim clock. The wall-clock age of their arrival tells it."""
+    m = mixer("realtime")
+    stamp_ns = NS_PER_S
+    publish_tick(m, stamp_ns)
+    assert m.heard.until(status_at(stamp_ns, lambda c: c != "stale"))
+    m.node.monotonic.now_s += 10 * INPUT_TIMEOUT_S  # the newest input arrived this long ago
+    assert m.heard.until(status_at(stamp_ns, lambda c: c == "stale")), "never judged stale"

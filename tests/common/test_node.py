@@ -7,6 +7,7 @@ import json
 import logging
 import math
 import threading
+from collections.abc import Callable
 
 import msgpack
 import numpy as np
@@ -268,3 +269,54 @@ def test_failures_are_logged_once_per_burst_with_their_traceback(caplog) -> None
     assert failures.snapshot() == {"tick": 5}
     assert [r.getMessage() for r in caplog.records] == ["probe: tick failed: every tick"]
     assert caplog.records[0].exc_info is not None
+
+
+# --- issue 18, item 5: a clock that goes backwards is a new episode ----------------------------
+
+
+def test_a_clock_that_goes_back_starts_a_new_episode(router, namespace, client) -> None:
+    """A restarted sim's clock starts again at 0: the node resets its gate (the new tick 0
+    waits for a vf of the new episode, not the last episode's), its time, and calls the
+    service's reset hooks, once."""
+    fired: list[tuple[int, int]] = []  # (tick, the vf's stamp in hand when it fired)
+    latest_vf: list[int] = [-1]
+    new_episodes: list[int] = []
+    changed = threading.Condition()
+
+    def until(condition: Callable[[], bool]) -> None:
+        with changed:
+            assert changed.wait_for(condition, WAIT_S)
+
+    with zenoh.open(client_config(router)) as session:
+        node = Node("episodic", session, namespace, clock_mode="lockstep")
+
+        def compute() -> None:
+            with changed:
+                fired.append((node.tick_ns, latest_vf[0]))
+                changed.notify_all()
+
+        def reset() -> None:
+            with changed:
+                new_episodes.append(node.now_ns)
+                changed.notify_all()
+
+        node.on("vf", lambda msg: latest_vf.__setitem__(0, msg.header.stamp.ns))
+        node.trigger(compute, when=every_tick, needs={"vf": every_tick})
+        node.on_new_episode(reset)
+        thread, stop = spin_in_thread(node)
+        wait_alive(client, namespace, "episodic")
+        pubs = publishers(client, namespace, "vf", "clock")
+        period = 10_000_000
+        for tick in (0, 1):  # the first episode
+            pubs["clock"].put(Clock(Time.from_ns(tick * period), tick, period).encode())
+            pubs["vf"].put(Float32MultiArray(Header.at(tick * period), LOST).encode())
+            until(lambda tick=tick: len(fired) == tick + 1)
+        pubs["clock"].put(Clock(Time.from_ns(0), 0, period).encode())  # the sim restarted
+        until(lambda: bool(new_episodes))
+        pubs["vf"].put(Float32MultiArray(Header.at(0), LOST).encode())
+        until(lambda: len(fired) == 3)
+        stop.set()
+        thread.join(WAIT_S)
+        node.close()
+    assert fired == [(0, 0), (period, period), (0, 0)]
+    assert new_episodes == [0]
