@@ -8,9 +8,10 @@ camera, and IBVS brings every command to zero with the tag 15-150 px off (100 ro
 servoing: go to the goal pose by its position, then give the image back to IBVS. The goal
 pose comes from the same four corners: each vertical side's length gives its depth (it is not
 foreshortened by the tag's yaw), so the two sides place the tag's centre and its normal; the
-goal is ``standoff`` along that normal. A unicycle's posture law (Astolfi's polar
-coordinates) drives the base there, forward only, while the head keeps to the tag; where the
-tag leaves the head's reach on the way, the goal is carried along by the wheels' odometry.
+goal is ``standoff`` along that normal (the tag placed as for the head, by
+:func:`services.mixer.tracking.tag_pose_in_camera`). A unicycle's posture law (Astolfi's
+polar coordinates) drives the base there, forward only, while the head keeps to the tag; where
+the tag leaves the head's reach on the way, the goal is carried along by the wheels' odometry.
 
 Frames as in :mod:`services.mixer.tracking`: robot x forward, y left; the camera's optical
 centre on the pan axis, ``delta_m`` ahead.
@@ -23,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.camera import tag_features_problem
 from common.odometry import Odometry, base_motion, move_point
 from common.robot import Robot
+from services.mixer.tracking import camera_to_robot, tag_pose_in_camera
 
 
 @dataclass(frozen=True)
@@ -42,41 +43,20 @@ def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-def tag_pose_in_camera(
-    features: np.ndarray, tag_size_m: float
-) -> tuple[float, float, float] | None:
-    """The tag's centre (forward, left) and the direction (rad) of its printed face's normal,
-    in the camera's heading frame, from its 8 features (App. C: per corner row, col = -x/z;
-    the corners top-left, top-right, bottom-right, bottom-left); None from features that are
-    no tag's image (:func:`common.camera.tag_features_problem`: a side without depth)."""
-    if tag_features_problem(features) is not None:
-        return None
-    c = np.asarray(features, float).reshape(4, 2)
-    sides = []
-    for top, bottom in ((0, 3), (1, 2)):  # the viewer's left side, then the right
-        depth = tag_size_m / abs(c[bottom, 0] - c[top, 0])
-        sides.append((depth, depth * (c[top, 1] + c[bottom, 1]) / 2))
-    (fl, ll), (fr, lr) = sides
-    right = (fr - fl, lr - ll)  # the viewer's right; the normal is it turned clockwise
-    return (fl + fr) / 2, (ll + lr) / 2, math.atan2(-right[0], right[1])
-
-
 def goal_in_robot_frame(
     features: np.ndarray, head_pan: float, tag_size_m: float, standoff_m: float, delta_m: float
 ) -> tuple[float, float, float] | None:
     """The goal base pose (x, y, heading) in the robot frame: the camera ``standoff_m`` in
     front of the tag along its normal, facing it, the head straight; None from features that
-    are no tag's image."""
+    are no tag's image. The tag is placed as for the head (:func:`tag_pose_in_camera`), so
+    head and base aim at the same tag."""
     tag = tag_pose_in_camera(features, tag_size_m)
     if tag is None:
         return None
     forward, left, normal = tag
-    cx = forward + standoff_m * math.cos(normal)
-    cy = left + standoff_m * math.sin(normal)
-    heading = normal + math.pi
-    c, s = math.cos(head_pan), math.sin(head_pan)
-    x, y = delta_m + cx * c - cy * s, cx * s + cy * c  # camera heading frame → robot frame
-    goal_heading = _wrap(heading + head_pan)
+    camera = (forward + standoff_m * math.cos(normal), left + standoff_m * math.sin(normal))
+    x, y = camera_to_robot(camera, head_pan, delta_m)
+    goal_heading = _wrap(normal + math.pi + head_pan)
     return (
         x - delta_m * math.cos(goal_heading),
         y - delta_m * math.sin(goal_heading),

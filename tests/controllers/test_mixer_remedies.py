@@ -23,7 +23,6 @@ from services.mixer.approach import (
     carry_pose,
     goal_in_robot_frame,
     posture_command,
-    tag_pose_in_camera,
     update_goal,
 )
 from services.mixer.criteria import (
@@ -42,6 +41,7 @@ from services.mixer.tracking import (
     TagEstimate,
     pan_towards,
     tag_in_robot_frame,
+    tag_pose_in_camera,
     update_estimate,
 )
 
@@ -108,7 +108,7 @@ def test_the_tag_is_placed_in_the_robot_frame_from_its_image() -> None:
         point = tag_in_robot_frame(
             features_from(0.0, 0.0, 0.0, pan), pan, TAG_SIZE, ROBOT.head_delta_m
         )
-        assert point == pytest.approx((TAG[0], TAG[1]), abs=0.1)  # fronto-parallel depth
+        assert point == pytest.approx((TAG[0], TAG[1]), abs=1e-9)
 
 
 def test_odometry_carries_the_estimate_along_the_base_motion() -> None:
