@@ -1,6 +1,7 @@
-"""The goal: the target tag and where the robot should stand in front of it (SPEC §6
-``[target]``). The controllers read only this table of a scenario file, never its obstacles;
-from it they compute s*, the tag's image seen from the goal pose."""
+"""The goal: the target tag and where the robot should stand in front of it
+(``[target]``, docs/scenarios.md#target; docs/design.md#goal). The controllers read only this
+table of a scenario file, never its obstacles; from it they compute s*, the tag's image seen
+from the goal pose."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ class Target:
         return math.radians(self.yaw_deg)
 
     def reference_features(self, robot: Robot) -> np.ndarray:
-        """s* for ``robot``'s camera (SPEC §3.3: computed, not typed in)."""
+        """s* for ``robot``'s camera (docs/design.md#goal: computed, not typed in)."""
         return reference_features(
             np.array(self.position),
             self.yaw_rad,

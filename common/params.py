@@ -6,7 +6,8 @@ name=value`` overrides on the command line. A name the dataclass does not declar
 file lacks, or a value of the wrong type raises :class:`ParamError` naming it and its source.
 
 A file may hold ``[profile.NAME]`` tables whose keys replace the defaults when that profile is
-chosen (SPEC §3.5: the ``thesis`` profile turns each remedy of the ``default`` profile off).
+chosen (the ``thesis`` profile turns each remedy of the ``default`` profile off:
+docs/design.md#profiles).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The robot's description (SPEC §4), shared by the sim and the controllers: ``robot.toml``."""
+"""The robot's description, shared by the sim and the controllers: ``robot.toml``
+(docs/design.md#robot)."""
 
 from __future__ import annotations
 

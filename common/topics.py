@@ -1,5 +1,5 @@
 """Every key of the system, defined once: its name under the namespace, its message type and
-the constraints its payload must meet (SPEC §2).
+the constraints its payload must meet (docs/design.md#processes-and-keys).
 
 Keys mirror the ROS topics, ``NS/scan_raw`` for ``/scan_raw``: exactly what
 zenoh-bridge-ros2dds publishes with its namespace set to ``NS``.

@@ -1,5 +1,6 @@
-"""A run's record (SPEC §7): what the launcher hears on the network while a scenario runs, and
-the metrics computed from it. The recorder reads the sim's truth, which no controller may."""
+"""A run's record (docs/record.md): what the launcher hears on the network while a scenario
+runs, and the metrics computed from it. The recorder reads the sim's truth, which no controller
+may."""
 
 from __future__ import annotations
 
@@ -295,7 +296,7 @@ def metrics(
     rss_mb: dict[str, float] | None = None,
     error: str | None = None,
 ) -> dict[str, Any]:
-    """``metrics.json`` (SPEC §7)."""
+    """``metrics.json``; every key is documented in docs/record.md#metricsjson."""
     truth, status = record.truth, record.status
     final_pose_error_m = final_pose_error_deg = None
     if truth:

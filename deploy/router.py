@@ -3,7 +3,7 @@ services run under supervisord or on several hosts (``reactive-nav run`` hosts i
 
 It listens on ``tcp/0.0.0.0:7447`` unless told otherwise, so services on other hosts and a laptop
 can join it, and never answers multicast scouting: everything joins it by an explicit endpoint
-(SPEC §8). It runs until SIGINT or SIGTERM.
+(docs/design.md#transport). It runs until SIGINT or SIGTERM.
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ from collections.abc import Sequence
 
 from common.node import Service, run_service
 
-# The processes of SPEC §2, in the order a launcher starts them (the sim last: it waits for
-# the others' liveliness before its clock starts).
+# The processes (docs/design.md#processes-and-keys), in the order a launcher starts them (the
+# sim last: it waits for the others' liveliness before its clock starts).
 SERVICE_MODULES = {
     "detector": "services.detector.node",
     "laser_processing": "services.laser_processing.node",

@@ -1,5 +1,5 @@
-"""Actuation (SPEC §4, §5.3): base velocity commands to wheel speeds and head targets to the pan
-velocity, within the robot's limits. Pure bookkeeping: no MuJoCo here."""
+"""Actuation: base velocity commands to wheel speeds and head targets to the pan velocity,
+within the robot's limits (docs/design.md#robot). Pure bookkeeping: no MuJoCo here."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""The sim's cost per control tick (SPEC §4: a 640x480 frame in a few ms with shadows off and
-no multisampling; ~0.07 ms for 666 rays): medians over a run of the armchair scene."""
+"""The sim's cost per control tick (docs/performance.md: a 640x480 frame in a few ms with
+shadows off and no multisampling; a fraction of a ms for 666 rays): medians over a run of the
+armchair scene."""
 
 from __future__ import annotations
 

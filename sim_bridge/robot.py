@@ -1,4 +1,4 @@
-"""The robot's MJCF (SPEC §4), built from ``common/robot.toml`` and ``params.toml``.
+"""The robot's MJCF (docs/design.md#robot), built from ``common/robot.toml`` and ``params.toml``.
 
 Kept apart from the scene as MuJoCo Menagerie keeps ``robot.xml`` apart from ``scene.xml``:
 :func:`robot_xml` is a complete MJCF document that the scene includes (``world.py``).

@@ -1,4 +1,4 @@
-"""Random solvable rooms (``reactive-nav rooms``): scenario files (SPEC §6) for the suite.
+"""Random solvable rooms (``reactive-nav rooms``): scenario files (docs/scenarios.md) for the suite.
 
 Each room: the robot at the origin facing +x, its head straight; the tag 5-8 m away inside the
 start camera's view, at camera height, facing the start give or take a little; 1-4 obstacles of
@@ -685,7 +685,7 @@ def room_data(
     obstacles: list[dict[str, Any]],
     p: RoomParams,
 ) -> dict[str, Any]:
-    """A scenario file's tables (SPEC §6) with the robot at the origin facing +x."""
+    """A scenario file's tables (docs/scenarios.md) with the robot at the origin facing +x."""
     return {
         "name": name,
         "description": description,

@@ -1,12 +1,12 @@
-"""Scenario files (SPEC §6): TOML into frozen dataclasses, every field validated.
+"""Scenario files: TOML into frozen dataclasses, every field validated (docs/scenarios.md).
 
 Units: metres, and degrees for the angles a person types (``*_deg``); world frame x forward, y
 left, z up. A bad file raises :class:`ScenarioError` naming the file, the field
 (``obstacles[2].size``) and what was expected. ``NAME|FILE`` resolves a catalogue name (a file
 of ``scenarios/``) or a path.
 
-Defaults, as SPEC §6 states them: ``yaw_deg`` 0, a sphere resting on the floor (``z`` = its
-radius), no obstacles; and ``description`` empty, ``robot.head_deg`` 0.
+Defaults, as docs/scenarios.md states them: ``yaw_deg`` 0, a sphere resting on the floor (``z``
+= its radius), no obstacles; and ``description`` empty, ``robot.head_deg`` 0.
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ Obstacle = Prop | Cylinder | Sphere | Wall
 
 @dataclass(frozen=True)
 class Scenario:
-    """One scene (SPEC §6); ``source`` is the file it was read from."""
+    """One scene (docs/scenarios.md); ``source`` is the file it was read from."""
 
     name: str
     description: str

@@ -1,4 +1,4 @@
-"""The robot's sensors (SPEC §4, §5.2): laser by ray casting, head camera by offscreen
+"""The robot's sensors (docs/design.md#simulation): laser by ray casting, head camera by offscreen
 rendering, joint states from the model. Each turns the current ``MjData`` into a message."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The simulation's stepping API (SPEC §5), independent of any transport.
+"""The simulation's stepping API (docs/design.md#simulation), independent of any transport.
 
 One :meth:`Simulation.step` is one control tick (``control_period_s``): the latest commands are
 applied, physics advances by ``control_period_s / physics_timestep_s`` MuJoCo steps, and the
@@ -138,7 +138,8 @@ class Simulation:
         self._head.command(pan_rad, time_from_start_s)
 
     def record_deadline_miss(self) -> None:
-        """Count a lockstep tick that went on without the mixer's command (SPEC §5.4)."""
+        """Count a lockstep tick that went on without the mixer's command
+        (docs/design.md#lockstep)."""
         self.deadline_misses += 1
 
     # --- stepping ---------------------------------------------------------------------------

@@ -1,5 +1,5 @@
-"""Ground truth (SPEC §5.3), for reports and tests only: poses, measured velocity, contacts and
-clearance, read from the MuJoCo state."""
+"""Ground truth (docs/design.md#simulation), for reports and tests only: poses, measured
+velocity, contacts and clearance, read from the MuJoCo state."""
 
 from __future__ import annotations
 

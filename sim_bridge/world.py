@@ -1,4 +1,5 @@
-"""The world builder (SPEC §5.1): a scenario's scene MJCF, which includes the robot's.
+"""The world builder: a scenario's scene MJCF, which includes the robot's
+(docs/design.md#simulation).
 
 The scene holds the floor, the obstacles (primitives, and furniture made of primitives that fit
 the piece's ``size`` box before its yaw) and the tag: a thin plate whose printed face is at
@@ -8,7 +9,7 @@ the piece's ``size`` box before its yaw) and the tag: a thin plate whose printed
 Geom groups: obstacles :data:`OBSTACLE_GROUP` (the laser sees them), floor :data:`FLOOR_GROUP`
 and tag :data:`TAG_GROUP` (the laser does not: the tag floats at camera height with no stand),
 robot ``robot.ROBOT_GROUP``. Lights cast no shadows and the offscreen buffer has no
-multisampling: a frame renders in a few milliseconds (SPEC §4).
+multisampling: a frame renders in a few milliseconds (docs/performance.md).
 """
 
 from __future__ import annotations

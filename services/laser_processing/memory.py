@@ -1,4 +1,5 @@
-"""O_s remembered behind the laser's field of view (a remedy of the default profile, SPEC §3.5).
+"""O_s remembered behind the laser's field of view (a remedy of the default profile,
+docs/design.md#profiles).
 
 The laser sees ±110° around the robot's heading. Entering the spiral, the base turns until the
 obstacle is at its side, and can overshoot so that the obstacle passes behind that field: the

@@ -31,8 +31,9 @@ from services.mixer.tracking import camera_to_robot, tag_pose_in_camera
 
 @dataclass(frozen=True)
 class PostureGains:
-    """Astolfi's law ``v = k_ρ·ρ·cos α``, ``ω = k_α·α + k_β·β``; locally stable for
-    ``k_ρ > 0``, ``k_β < 0``, ``k_α > k_ρ``."""
+    """Astolfi's law ``v = k_ρ·ρ·cos α``, ``ω = k_α·α + k_β·β`` (β = goal heading - α);
+    locally stable for ``k_ρ > 0``, ``k_β < 0``, ``k_α > k_ρ`` (its linearisation about the
+    goal, Siegwart & Nourbakhsh §3.6.2.4), which ``MixerParams.check`` enforces."""
 
     rho: float
     alpha: float

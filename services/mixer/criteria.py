@@ -125,6 +125,22 @@ class MixerParams:
             raise ParamError(
                 f"parameter 'guard_reverse_m': expected >= 0, got {self.guard_reverse_m!r}"
             )
+        self._check_posture_gains()
+
+    def _check_posture_gains(self) -> None:
+        """The posture law's local stability (:class:`PostureGains`): k_ρ > 0, k_β < 0,
+        k_α > k_ρ; checked in every profile, so that turning the approach on never runs an
+        unstable law."""
+        positive(self, "pose_gain_rho")
+        if not self.pose_gain_beta < 0:
+            raise ParamError(
+                f"parameter 'pose_gain_beta': expected < 0 (k_β), got {self.pose_gain_beta!r}"
+            )
+        if not self.pose_gain_alpha > self.pose_gain_rho:
+            raise ParamError(
+                f"parameter 'pose_gain_alpha': expected > pose_gain_rho = "
+                f"{self.pose_gain_rho!r} (k_α > k_ρ), got {self.pose_gain_alpha!r}"
+            )
 
     @property
     def period_s(self) -> float:

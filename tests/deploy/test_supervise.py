@@ -24,7 +24,7 @@ PROGRAMS = ("router", *SERVICE_MODULES)
 # Real processes: with the other heavy tests in one xdist group (never two pipelines at once).
 pytestmark = pytest.mark.xdist_group("pipeline")
 ALIVE_TIMEOUT_S = 30.0  # a service's liveliness token back (restart, imports, MuJoCo)
-GONE_TIMEOUT_S = 5.0  # a SIGKILLed service's token gone (SPEC §8: milliseconds)
+GONE_TIMEOUT_S = 5.0  # a SIGKILLed service's token gone (docs/design.md#transport: ms)
 RESTART_TIMEOUT_S = 60.0  # supervisord restarts it and it stays up for startsecs
 POLL_S = 0.25
 

@@ -20,7 +20,7 @@ from deploy.router import CONFIG_DIR, DEFAULT_LISTEN, ROUTER_CONFIG, router_conf
 from deploy.supervise import MULTI_HOST_CONFIG, ONE_HOST_CONFIG
 
 SERVICE_CONFIGS = (ONE_HOST_CONFIG, MULTI_HOST_CONFIG)
-LEASE_MS = 2000  # SPEC §8: a hung node noticed in ~2 s
+LEASE_MS = 2000  # docs/design.md#transport: a hung node noticed in ~2 s
 ALIVE_TIMEOUT_S = 5.0
 
 

@@ -35,7 +35,8 @@ LASER_HZ = 15.0
 LASER_HZ_TOLERANCE = 1.0
 BEAMS = 666
 
-# What each service publishes and (at least) subscribes, by topic name (SPEC §2).
+# What each service publishes and (at least) subscribes, by topic name
+# (docs/design.md#processes-and-keys).
 PUBLISHES = {
     "sim": {"scan", "image", "joint_states", "clock", "truth"},
     "detector": {"vf", "tag"},

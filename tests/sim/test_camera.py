@@ -21,8 +21,8 @@ from services.detector.detection import (
 from sim_bridge import robot as robot_mjcf
 from sim_bridge.scenario import load_scenario
 
-# SPEC asks for 1 px; the corners come within 0.05 px, so a tighter bound also catches a
-# half-pixel slip in the principal point's convention.
+# IBVS needs far less than the 5 px of arrival; the corners come within 0.05 px, so this bound
+# also catches a half-pixel slip in the principal point's convention.
 TOLERANCE_PX = 0.25
 # (robot pose x, y, yaw_deg; head_deg; target overrides)
 VIEWS = [

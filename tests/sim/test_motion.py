@@ -1,5 +1,5 @@
-"""Actuation: base and head follow their commands within the robot's limits (SPEC §4), and the
-camera moves as the IBVS robot Jacobian predicts (SPEC §3.3, App. E)."""
+"""Actuation: base and head follow their commands within the robot's limits (docs/design.md#robot),
+and the camera moves as the IBVS robot Jacobian predicts (docs/design.md#ibvs, App. E)."""
 
 from __future__ import annotations
 

@@ -92,7 +92,8 @@ def test_catalogue_scene_loads_and_steps_1s_without_warnings(name: str, make_sim
 
 @pytest.mark.parametrize("name", [n for n in CATALOGUE if n != "empty"])
 def test_driving_straight_at_the_tag_collides(name: str, make_sim) -> None:
-    """The obstacles stand on the straight line from the start to the tag (SPEC §6)."""
+    """The obstacles stand on the straight line from the start to the tag
+    (docs/scenarios.md#catalogue)."""
     sim = make_sim(load_scenario(name))
     goal_x = sim.scenario.target.position[0] - sim.scenario.target.standoff
     tick = sim.sample()
