@@ -61,6 +61,7 @@ log = logging.getLogger(__name__)
 CLOCK_MODES = ("realtime", "lockstep")
 DROP_BURST_GAP_S = 1.0  # drops closer together than this are one burst, logged once
 PARENT_POLL_S = 0.5  # how often --exit-with-parent looks for its parent
+PARENT_AT_START = 0  # --exit-with-parent without a pid: whichever process is the parent at start
 
 
 # --- connection flags, in the manner of zenoh-python's examples/common ------------------------
@@ -555,8 +556,13 @@ def service_parser(name: str, description: str) -> argparse.ArgumentParser:
     parser.add_argument("--log-level", default="INFO")
     parser.add_argument(
         "--exit-with-parent",
-        action="store_true",
-        help="stop when the process that started this one dies (a launcher)",
+        nargs="?",
+        type=int,
+        const=PARENT_AT_START,
+        default=None,
+        metavar="PID",
+        help="stop when the launcher PID is no longer this process's parent (it died, maybe "
+        "before this one started); without PID, the parent at start (supervisord)",
     )
     add_connection_args(parser)
     return parser
@@ -586,15 +592,23 @@ def install_stop_handlers() -> threading.Event:
     return stop
 
 
-def stop_with_parent(stop: threading.Event) -> None:
-    """Set ``stop`` once this process's parent has died (it is then re-parented), so a
-    launcher killed without its cleanup leaves no service running."""
-    parent = os.getppid()
+def stop_with_parent(stop: threading.Event, parent: int = PARENT_AT_START) -> None:
+    """Set ``stop`` once the launcher ``parent`` is no longer this process's parent (it died
+    and this process was re-parented), so a launcher killed without its cleanup leaves no
+    service running. A launcher that passes its own pid is told apart even when it died
+    before this process got here: then ``stop`` is set at once. ``PARENT_AT_START``: the
+    parent now (supervisord, whose pid its programs' command lines cannot name)."""
+    if parent == PARENT_AT_START:
+        parent = os.getppid()
+    if os.getppid() != parent:
+        log.warning("the launcher (pid %d) is gone already: stopping", parent)
+        stop.set()
+        return
 
     def watch() -> None:
         while not stop.wait(PARENT_POLL_S):
             if os.getppid() != parent:
-                log.warning("the launcher is gone: stopping")
+                log.warning("the launcher (pid %d) is gone: stopping", parent)
                 stop.set()
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
@@ -638,15 +652,17 @@ def run_service(service: Service, argv: Iterable[str] | None = None) -> int:
     naming it."""
     args = service.parser().parse_args(None if argv is None else list(argv))
     configure_logging(args.log_level, service.name)
+    stop = install_stop_handlers()
+    if args.exit_with_parent is not None:
+        stop_with_parent(stop, args.exit_with_parent)
+        if stop.is_set():
+            return 0
     try:
         check_namespace(args.namespace)
         params = service.load_params(args)
     except (params_mod.ParamError, ValueError) as exc:
         print(f"{service.name}: {exc}", file=sys.stderr)
         return 2
-    stop = install_stop_handlers()
-    if args.exit_with_parent:
-        stop_with_parent(stop)
     with zenoh.open(zenoh_config(args)) as session:
         node = Node(
             service.name, session, args.namespace, args.clock, info=service.node_info(args, params)

@@ -75,10 +75,14 @@ def service_command(
     overrides: Sequence[str] = (),
     extra: Sequence[str] = (),
     link: str = "peer",
+    parent_pid: int | None = None,
 ) -> list[str]:
     """The command line of service ``name``, joining the router at ``connect``: as a client
     (every message through the router) or as a peer (the router introduces the peers, which
-    then talk directly over loopback: half the hops)."""
+    then talk directly over loopback: half the hops). The service exits with the launcher
+    ``parent_pid`` (pass your own pid: it is then caught even if it dies before the service
+    has started), or with None with whichever process is its parent at start (supervisord,
+    whose pid is not known when its config is written)."""
     command = [
         *SERVICE_ENTRY,
         name,
@@ -92,6 +96,7 @@ def service_command(
         "--connect",
         connect,
         "--exit-with-parent",
+        *([] if parent_pid is None else [str(parent_pid)]),
     ]
     for override in overrides:
         command += ["--set", override]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 import threading
@@ -81,6 +82,7 @@ def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dic
             config.profile,
             overrides[name],
             extra[name],
+            parent_pid=os.getpid(),  # they exit with this process, however it ends
         )
         for name in SERVICE_MODULES
     }
