@@ -6,6 +6,11 @@ one to another never leaves the process. The sim's loop runs on the main thread.
 Run as ``python -m deploy.compose --spec FILE``, FILE a JSON object ``{"services": {NAME:
 [flags...]}}`` with each service's flags as ``reactive-nav service NAME`` takes them; the
 session is opened from the sim's connection flags.
+
+As with one process per service, the process exits with the launcher named by the services'
+``--exit-with-parent PID``; and a node whose dispatch thread raises takes its liveliness token
+down and stops every composed service (exit status 1), so the launcher notices instead of a
+lockstep sim waiting on the dead node one deadline at a time.
 """
 
 from __future__ import annotations
@@ -21,11 +26,29 @@ from pathlib import Path
 import zenoh
 
 from common import params as params_mod
-from common.node import Node, configure_logging, install_stop_handlers, zenoh_config
+from common.node import (
+    Node,
+    configure_logging,
+    install_stop_handlers,
+    stop_with_parent,
+    zenoh_config,
+)
 from deploy.services import service
 
 log = logging.getLogger(__name__)
 JOIN_TIMEOUT_S = 5.0
+
+
+def spin_or_stop(node: Node, stop: threading.Event, died: list[str]) -> None:
+    """Spin ``node`` until ``stop``; if its dispatch thread raises, take its token down and
+    stop every composed service."""
+    try:
+        node.spin(stop)
+    except Exception:
+        log.exception("%s: its dispatch thread died: stopping every composed service", node.name)
+        died.append(node.name)
+        node.close()
+        stop.set()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,6 +67,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"composed: {exc}", file=sys.stderr)
         return 2
     stop = install_stop_handlers()
+    for parent in {flags.exit_with_parent for flags in parsed.values()} - {None}:
+        stop_with_parent(stop, parent)  # one launcher, the same for every service
+    if stop.is_set():
+        return 0
+    died: list[str] = []
     with zenoh.open(zenoh_config(parsed["sim"])) as session:
         nodes: list[Node] = []
         threads: list[threading.Thread] = []
@@ -63,7 +91,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if loop is not None:
                     sim_loop = loop
                     continue
-                thread = threading.Thread(target=node.spin, args=(stop,), name=name, daemon=True)
+                thread = threading.Thread(
+                    target=spin_or_stop, args=(node, stop, died), name=name, daemon=True
+                )
                 thread.start()
                 threads.append(thread)
             if sim_loop is not None:
@@ -82,6 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 thread.join(JOIN_TIMEOUT_S)
             for node in nodes:
                 node.close()
+    if died:
+        print(f"composed: {', '.join(died)} died (see the traceback above)", file=sys.stderr)
+        return 1
     return 0
 
 
