@@ -30,6 +30,14 @@ from common.messages import (
 
 DEFAULT_NAMESPACE = "tiago"
 MODE_IBVS, MODE_SPIRAL = 0, 1  # the values of NS/mix/mode: which controller drives the base
+# The mixer's states (NS/mix/status ``state``; thesis §3.2, Figs. 14-15): 0 and 3 drive by IBVS,
+# 1 and 2 by the spiral.
+MIXER_STATES = {
+    0: "IBVS",
+    1: "spiral: turn to α*",
+    2: "spiral: until θ_p ≈ 0",
+    3: "IBVS: until clear",
+}
 _NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
 
 
@@ -57,6 +65,8 @@ TOPICS: dict[str, Topic] = _topics(
     # sim
     Topic("scan", "scan_raw", LaserScan),
     Topic("image", "xtion/rgb/image_raw", Image),
+    # the head camera's depth (32FC1, m), registered to the RGB: default profile only
+    Topic("depth", "xtion/depth_registered/image_raw", Image),
     Topic("joint_states", "joint_states", JointState),
     Topic("clock", "clock", Clock),
     Topic("truth", "sim/truth", SimTruth),
@@ -70,6 +80,10 @@ TOPICS: dict[str, Topic] = _topics(
         "spiral_center", "spiral/center", Float32MultiArray, {"length": 2, "content": "polar_point"}
     ),
     Topic("nb_obst", "spiral/nbObst", Int32),
+    # the obstacle picture the controllers judge by: the laser's ranges, with the depth scan's
+    # nearer returns where the default profile fuses them (the laser's alone otherwise)
+    Topic("scan_fused", "scan_fused", LaserScan),
+    Topic("viz_depth", "viz/depth", PointCloud),
     Topic("viz_obstacle", "viz/obstacle", PointCloud),
     Topic("viz_oc", "viz/oc", Marker),
     Topic("viz_ob", "viz/ob", Marker),

@@ -24,6 +24,8 @@ from common.topics import TOPICS
 log = logging.getLogger(__name__)
 
 OUTCOMES = ("arrived", "collision", "timeout", "target_lost", "error")
+RETURN_CELL_M = 0.05  # the record's obstacle returns, one per world cell this wide
+RETURN_TOPICS = {"viz_obstacle": "laser", "viz_depth": "depth"}
 # Stage latencies from the propagated stamps: the first arrival of a message stamped t, less
 # the arrival of the tick's clock (published with the sensors of tick t).
 STAGE_TOPICS = {
@@ -54,6 +56,11 @@ class Record:
     scan_stamps: set[int] = field(default_factory=set)
     image_stamps: set[int] = field(default_factory=set)
     dropped: int = 0
+    # obstacle returns seen, by source ("laser": the nearest obstacle's, "depth": the head
+    # camera's), as world cells RETURN_CELL_M wide, placed with the truth pose of their time
+    returns: dict[str, set[tuple[int, int]]] = field(
+        default_factory=lambda: {"laser": set(), "depth": set()}
+    )
     first_truth_wall: float | None = None
     last_truth_wall: float | None = None
 
@@ -84,6 +91,7 @@ class Recorder:
             "cmd_vel": self._command,
             "clock": self._clock,
             "spiral_center": self._center,
+            **{topic: self._returns(source) for topic, source in RETURN_TOPICS.items()},
             **{
                 topic: self._stage(stage)
                 for stage, topic in STAGE_TOPICS.items()
@@ -154,6 +162,23 @@ class Recorder:
         d, theta = msg.data
         self.record.centers.append((msg.header.stamp.s, d, theta))
         self.record.stage_wall["laser_processing"].setdefault(msg.header.stamp.ns, wall)
+
+    def _returns(self, source: str) -> Callable[[Any, float], None]:
+        """Points in the base frame (a PointCloud) into world cells, with the latest truth
+        pose (in lockstep that of the same tick; in realtime a few ms later: a picture's
+        accuracy)."""
+
+        def on_message(msg, _wall: float) -> None:
+            if not self.record.truth or len(msg.points) == 0:
+                return
+            _, x, y, yaw = self.record.truth[-1][:4]
+            c, s = math.cos(yaw), math.sin(yaw)
+            px, py = msg.points[:, 0], msg.points[:, 1]
+            wx, wy = x + c * px - s * py, y + s * px + c * py
+            cells = np.floor(np.column_stack([wx, wy]) / RETURN_CELL_M).astype(int)
+            self.record.returns[source].update(map(tuple, cells.tolist()))
+
+        return on_message
 
     def _stage(self, stage: str) -> Callable[[Any, float], None]:
         def on_message(msg, wall: float) -> None:
