@@ -315,6 +315,48 @@ def test_documented_outcomes_are_the_outcomes() -> None:
     assert set(TICKED.findall(row["meaning"])) == set(OUTCOMES)
 
 
+# --- docs/design.md against the keys and the mixer ------------------------------------------
+
+DESIGN = "design.md"
+
+
+def table_with(body: str, first_column: str) -> list[dict[str, str]]:
+    """The first table of ``body`` whose first header cell starts with ``first_column``."""
+    for table in tables(body):
+        if table and next(iter(table[0])).startswith(first_column):
+            return table
+    raise AssertionError(f"no table whose first column is {first_column!r}")
+
+
+def test_every_key_is_in_the_design() -> None:
+    from common.topics import TOPICS
+
+    body = section(read(DESIGN), "processes-and-keys", own=True)
+    rows = table_with(body, "key")
+    documented = {name for row in rows for name in TICKED.findall(next(iter(row.values())))}
+    assert documented == {topic.suffix for topic in TOPICS.values()}
+
+
+def test_the_mixer_states_their_labels_and_modes() -> None:
+    from common.topics import MIXER_STATES, MODE_IBVS, MODE_SPIRAL
+    from services.mixer.criteria import SPIRAL_STATES
+
+    table = table_with(section(read(DESIGN), "mixer-states"), "state")
+    modes = {int(row["state"]): int(row["`mix/mode`"].split()[0]) for row in table}
+    assert modes == {s: MODE_SPIRAL if s in SPIRAL_STATES else MODE_IBVS for s in MIXER_STATES}
+    labels = {int(row["state"]): TICKED.findall(row["label (`mixer_states`)"]) for row in table}
+    assert labels == {s: [name] for s, name in MIXER_STATES.items()}
+
+
+def test_every_controller_is_named() -> None:
+    from deploy.report import CONTROLLER_COLOURS  # every controller the mixer reports
+
+    table = table_with(section(read(DESIGN), "mixer-states"), "controller")
+    assert {n for row in table for n in TICKED.findall(row["controller"])} == set(
+        CONTROLLER_COLOURS
+    )
+
+
 # --- citations -----------------------------------------------------------------------------------
 
 
