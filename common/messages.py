@@ -396,6 +396,7 @@ class Image(Message):
     DEPTH_ENCODING: ClassVar[str] = "32FC1"
     CHANNELS: ClassVar[dict[str, int]] = {"rgb8": 3, "bgr8": 3, "mono8": 1, DEPTH_ENCODING: 1}
     DTYPES: ClassVar[dict[str, str]] = {DEPTH_ENCODING: "<f4"}  # the rest are uint8
+    EIGHT_BIT: ClassVar[tuple[str, ...]] = ("rgb8", "bgr8", "mono8")  # what a detector takes
 
     header: Header = field(default_factory=Header)
     height: int = 0
@@ -433,10 +434,12 @@ class Image(Message):
         }
 
     @classmethod
-    def read(cls, r: _Reader, **_: Any) -> Image:
+    def read(cls, r: _Reader, encodings: tuple[str, ...] | None = None, **_: Any) -> Image:
+        """``encodings``: those the topic carries (all that :data:`CHANNELS` knows if None)."""
         encoding = r.str("encoding")
-        if encoding not in cls.CHANNELS:
-            raise r.fail("encoding", f"expected one of {sorted(cls.CHANNELS)}, got {encoding!r}")
+        known = cls.CHANNELS if encodings is None else encodings
+        if encoding not in known or encoding not in cls.CHANNELS:
+            raise r.fail("encoding", f"expected one of {sorted(known)}, got {encoding!r}")
         height, width = r.int("height", minimum=1), r.int("width", minimum=1)
         step = r.int("step", minimum=0)
         if step != width * cls.bytes_per_pixel(encoding):

@@ -64,7 +64,7 @@ def _topics(*topics: Topic) -> dict[str, Topic]:
 TOPICS: dict[str, Topic] = _topics(
     # sim
     Topic("scan", "scan_raw", LaserScan),
-    Topic("image", "xtion/rgb/image_raw", Image),
+    Topic("image", "xtion/rgb/image_raw", Image, {"encodings": Image.EIGHT_BIT}),
     # the head camera's depth (32FC1, m), registered to the RGB: default profile only
     Topic("depth", "xtion/depth_registered/image_raw", Image),
     Topic("joint_states", "joint_states", JointState),

@@ -62,7 +62,10 @@ def make_detector(params: DetectorParams) -> cv2.aruco.ArucoDetector:
 
 def to_gray(pixels: np.ndarray, encoding: str = "rgb8") -> np.ndarray:
     """The image in grey levels (``pixels`` as they are if already grey, or if empty: OpenCV
-    converts no empty image)."""
+    converts no empty image). ValueError for what is not an 8-bit image (a depth image):
+    ``cv2.aruco`` searches 8-bit images only."""
+    if pixels.dtype != np.uint8:
+        raise ValueError(f"the detector takes 8-bit images, got {pixels.dtype} ({encoding})")
     if pixels.ndim == 2:
         return pixels
     if pixels.size == 0:

@@ -86,6 +86,14 @@ def test_an_empty_image_is_a_message_error(height, width, field) -> None:
     refused("image", image.encode(), field)
 
 
+def test_a_depth_image_on_the_colour_key_is_a_message_error() -> None:
+    """A 32FC1 depth image is a valid Image, but not what the detector can take (cv2.error)."""
+    depth = Image.from_array(HEADER, np.ones((48, 64), np.float32), Image.DEPTH_ENCODING)
+    refused("image", depth.encode(), "encoding")
+    mono = Image.from_array(HEADER, np.zeros((48, 64), np.uint8), "mono8")
+    assert TOPICS["image"].decode(mono.encode()).encoding == "mono8"
+
+
 # --- the features (NS/ibvs/vf) ---------------------------------------------------------------
 
 

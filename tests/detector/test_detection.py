@@ -144,3 +144,9 @@ def test_previous_corners_outside_a_smaller_image_search_it_whole() -> None:
     far = np.array([[900, 700], [950, 700], [950, 750], [900, 750]], float)
     found = detect_tag(make_detector(PARAMS), image, PARAMS, 0, previous=far)
     assert found is not None and np.max(np.abs(found - truth)) < 0.5
+
+
+def test_the_detector_takes_8_bit_images_only() -> None:
+    """A depth image (float32) is no image the detector can search: a clear error."""
+    with pytest.raises(ValueError, match="8-bit"):
+        to_gray(np.ones((48, 64), np.float32), "32FC1")
