@@ -30,6 +30,7 @@ import zenoh
 from common.liveliness import Liveliness
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
+from common.robot import load_robot
 from common.topics import DEFAULT_NAMESPACE, check_namespace
 from deploy.launch import (
     LOOPBACK,
@@ -42,6 +43,7 @@ from deploy.launch import (
 )
 from deploy.router import CONFIG_DIR, ROUTER_CONFIG
 from deploy.services import CONTROLLERS, SERVICE_MODULES, service
+from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import ScenarioError, load_scenario, resolve
 
 log = logging.getLogger(__name__)
@@ -502,7 +504,7 @@ def main_up(argv: Sequence[str], command: str) -> int:
     run_dir = RunDir(args.run_dir.resolve())
     try:
         scenario_file = resolve(args.scenario).resolve()
-        load_scenario(scenario_file)
+        check_placement(load_scenario(scenario_file), load_robot())
         deployment = Deployment(
             scenario_file,
             check_namespace(args.namespace),

@@ -33,6 +33,7 @@ from services.detector.detection import (
 )
 from sim_bridge import robot as robot_mjcf
 from sim_bridge.params import load_sim_params
+from sim_bridge.rooms import placement_problems
 from sim_bridge.scenario import ScenarioError, load_scenario
 from sim_bridge.sim import Simulation
 
@@ -197,8 +198,10 @@ def camera_view(sim: Simulation) -> tuple[np.ndarray, np.ndarray | None]:
 
 def write_views(scenario_name_or_file: str, out: Path) -> dict[str, object]:
     """Write ``top.png`` and ``camera.png`` of a scenario into ``out``; return what was
-    written and the corners found."""
+    written, the corners found, and what overlaps what (``check_placement``: a scene to look
+    at is drawn all the same; ``run`` and ``up`` refuse it)."""
     scenario = load_scenario(scenario_name_or_file)
+    problems = placement_problems(scenario, load_robot())
     out.mkdir(parents=True, exist_ok=True)
     with Simulation(scenario, load_robot(), load_sim_params()) as sim:
         top = out / "top.png"
@@ -206,7 +209,7 @@ def write_views(scenario_name_or_file: str, out: Path) -> dict[str, object]:
         image, corners = camera_view(sim)
         cam = out / "camera.png"
         cv2.imwrite(str(cam), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    return {"top": top, "camera": cam, "corners": corners}
+    return {"top": top, "camera": cam, "corners": corners, "problems": problems}
 
 
 def main(argv: Sequence[str], command: str = "scene") -> int:
@@ -226,4 +229,6 @@ def main(argv: Sequence[str], command: str = "scene") -> int:
         return 2
     found = "found" if written["corners"] is not None else "NOT found"
     log.info("wrote %s and %s (tag %s)", written["top"], written["camera"], found)
+    for problem in written["problems"]:
+        log.warning("%s: run and up refuse it: %s", args.scenario, problem)
     return 0

@@ -48,7 +48,7 @@ import numpy as np
 from common import params
 from common.robot import Robot, load_robot
 from common.scenario_file import ScenarioError
-from sim_bridge.scenario import OBSTACLE_TYPES, Obstacle, Scenario, parse_scenario
+from sim_bridge.scenario import OBSTACLE_TYPES, Obstacle, Scenario, Wall, parse_scenario
 from sim_bridge.world import obstacle_parts
 
 log = logging.getLogger(__name__)
@@ -250,6 +250,51 @@ def crosses(obstacle: Obstacle, a: Sequence[float], b: Sequence[float]) -> bool:
 def clearance_m(obstacle: Obstacle, point: Sequence[float]) -> float:
     """The distance (m) from a point on the floor to the obstacle's footprint."""
     return min(float(footprint_distance(fp, point[0], point[1])) for fp in footprints(obstacle))
+
+
+def _named(i: int, obstacle: Obstacle) -> str:
+    x, y = obstacle.position if not isinstance(obstacle, Wall) else obstacle.start
+    return f"obstacles[{i}] ({obstacle.type} at ({x:g}, {y:g}))"
+
+
+def placement_problems(scenario: Scenario, robot: Robot) -> list[str]:
+    """What overlaps what, each named: an obstacle on the robot's start footprint or on the
+    goal pose's (parts that reach below the robot's top only: a high shelf is no obstacle), or
+    through the tag plate. Any scenario, hand-written or generated."""
+    r = robot.footprint_radius_m
+    t = scenario.target
+    yaw = t.yaw_rad
+    half = t.size / 2
+    face = (
+        (t.position[0] - half * math.sin(yaw), t.position[1] + half * math.cos(yaw)),
+        (t.position[0] + half * math.sin(yaw), t.position[1] - half * math.cos(yaw)),
+    )
+    tag_z = (t.position[2] - half, t.position[2] + half)
+    places = (
+        ("the robot's start footprint", start_xy(scenario)),
+        ("the goal pose's footprint", goal_xy(scenario, robot)),
+    )
+    problems = []
+    for i, obstacle in enumerate(scenario.obstacles):
+        parts = footprints(obstacle)
+        low = [fp for fp in parts if fp.bottom < robot.body_height_m]
+        for name, (x, y) in places:
+            if any(float(footprint_distance(fp, x, y)) < r for fp in low):
+                problems.append(
+                    f"{_named(i, obstacle)} overlaps {name} (radius {r:g} m at "
+                    f"({x:.2f}, {y:.2f}))"
+                )
+        level = [fp for fp in parts if fp.bottom < tag_z[1] and fp.top > tag_z[0]]
+        if any(segment_interval(fp, *face) is not None for fp in level):
+            problems.append(f"{_named(i, obstacle)} overlaps the tag (id {t.id})")
+    return problems
+
+
+def check_placement(scenario: Scenario, robot: Robot) -> None:
+    """Raise :class:`ScenarioError` naming the file and every overlap."""
+    problems = placement_problems(scenario, robot)
+    if problems:
+        raise ScenarioError(scenario.source, "obstacles", "; ".join(problems))
 
 
 # The room and its grid.

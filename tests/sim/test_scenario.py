@@ -33,7 +33,7 @@ CATALOGUE = (
     "two_l_sofas",
 )
 
-GOOD = """
+NO_OBSTACLES = """
 name = "good"
 description = "a valid file"
 timeout_s = 60
@@ -47,7 +47,10 @@ yaw_deg = 180.0
 size = 0.5
 id = 0
 standoff = 1.2
-
+"""
+GOOD = (
+    NO_OBSTACLES
+    + """
 [[obstacles]]
 type = "box"
 position = [3.0, 0.0]
@@ -65,6 +68,7 @@ to = [4.0, 2.0]
 thickness = 0.1
 height = 1.0
 """
+)
 
 
 def write(tmp_path: Path, text: str) -> Path:
@@ -185,3 +189,46 @@ def test_table_and_chair_are_legs_below_the_laser(robot) -> None:
             if abs(robot.laser_z_m - p.centre[2]) <= (p.size[2] if p.shape == "box" else p.size[1])
         ]
         assert sorted(at_laser) == ["leg0", "leg1", "leg2", "leg3"], kind
+
+
+@pytest.mark.parametrize(
+    ("obstacle", "expected"),
+    [
+        (
+            'type = "box"\nposition = [0.1, 0.0]\nsize = [0.4, 0.4, 0.5]',
+            "obstacles[0] (box at (0.1, 0)) overlaps the robot's start footprint",
+        ),
+        (
+            'type = "cylinder"\nposition = [4.7, 0.1]\nradius = 0.2\nheight = 1.0',
+            "obstacles[0] (cylinder at (4.7, 0.1)) overlaps the goal pose's footprint",
+        ),
+        (
+            'type = "box"\nposition = [6.0, 0.0]\nsize = [0.3, 0.3, 1.5]',
+            "obstacles[0] (box at (6, 0)) overlaps the tag (id 0)",
+        ),
+    ],
+    ids=["start", "goal", "tag"],
+)
+def test_an_obstacle_on_the_start_goal_or_tag_is_refused_naming_both(
+    tmp_path: Path, robot, obstacle: str, expected: str
+) -> None:
+    from common.scenario_file import ScenarioError
+    from sim_bridge.rooms import check_placement
+    from sim_bridge.scenario import load_scenario
+
+    path = tmp_path / "overlap.toml"
+    path.write_text(NO_OBSTACLES + "[[obstacles]]\n" + obstacle + "\n")
+    with pytest.raises(ScenarioError) as error:
+        check_placement(load_scenario(path), robot)
+    assert str(path) in str(error.value)
+    assert expected in str(error.value)
+
+
+def test_a_shelf_above_the_robot_is_no_overlap(tmp_path: Path, robot) -> None:
+    from sim_bridge.rooms import placement_problems
+    from sim_bridge.scenario import load_scenario
+
+    path = tmp_path / "shelf.toml"
+    shelf = 'type = "sphere"\nposition = [0.0, 0.0]\nradius = 0.1\nz = 2.0'
+    path.write_text(NO_OBSTACLES + "[[obstacles]]\n" + shelf + "\n")
+    assert placement_problems(load_scenario(path), robot) == []
