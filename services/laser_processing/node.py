@@ -1,6 +1,6 @@
 """laser_processing: NS/scan_raw → NS/spiral/center ([d, θ] of O_s, NaN when no obstacle),
 NS/spiral/nbObst (obstacles after merging) and the markers NS/viz/{obstacle, oc, ob, op, os}
-(SPEC §3.1, App. B), each stamped with the scan's stamp. NS/joint_states' wheels carry O_s while
+(docs/design.md#laser-processing, App. B), each stamped with the scan's stamp. NS/joint_states' wheels carry O_s while
 it is behind the laser's field of view (memory.py)."""
 
 from __future__ import annotations

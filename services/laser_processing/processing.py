@@ -1,4 +1,4 @@
-"""Laser processing (thesis §3.1, App. B ``LASER_PROCESSING``; SPEC §3.1): the spiral centre O_s
+"""Laser processing (thesis §3.1, App. B ``LASER_PROCESSING``; docs/design.md#laser-processing): the spiral centre O_s
 on the nearest obstacle of one 2-D scan. Pure numpy functions of the ranges, no I/O.
 
 Frames: the robot frame has its origin at the base centre, x forward, y left, in metres. The
@@ -8,7 +8,7 @@ points at ``angle_min + i·angle_increment`` (rad).
 Where the seed code (App. B) is ambiguous or wrong, these choices hold, and the oracle in
 ``tests/laser_processing/seed_port.py`` makes the same ones:
 
-- Clusters split where consecutive *kept* ranges jump (SPEC step 2) and, with
+- Clusters split where consecutive *kept* ranges jump (docs/design.md#laser-processing, step 2) and, with
   ``split_at_dropouts`` (the default), also where one or more beams were dropped between two
   kept ones. The seed compares each kept beam with the raw beam before it, which may be a
   dropped one: it splits after every inf, too far or negative beam (after a too near one unless
@@ -30,7 +30,7 @@ Where the seed code (App. B) is ambiguous or wrong, these choices hold, and the 
 - O_p leaves out only P_i == O_c; the seed leaves out every P_i with O_c's x coordinate.
 - O_c is searched from +inf; the seed starts from ``msg.range_max``, which a point up to
   ``laser_x_m`` beyond it (in the robot frame) defeats, and then returns the first point.
-- The count is the number of obstacles after merging (SPEC step 7); the seed publishes the
+- The count is the number of obstacles after merging (step 7); the seed publishes the
   number of range jumps.
 - O_s is never inside the robot's footprint: of O_c, O_b and O_p, only those at least
   ``footprint_radius_m`` from the centre compete (O_c, a real return, always does). O_b and O_p
@@ -157,7 +157,7 @@ class SpiralCenter:
         return self.oc, self.ob, self.op, self.os
 
     def markers(self) -> dict[str, Point | np.ndarray]:
-        """What ``NS/viz/<name>`` shows (SPEC §2): for each of ``MARKER_NAMES`` its (x, y), NaN
+        """What ``NS/viz/<name>`` shows (docs/design.md#processes-and-keys): for each of ``MARKER_NAMES`` its (x, y), NaN
         when absent, and under ``"obstacle"`` the obstacle's points (N, 2)."""
         out: dict[str, Point | np.ndarray] = {
             name: point if point is not None else (math.nan, math.nan)

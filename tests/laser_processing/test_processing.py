@@ -175,7 +175,7 @@ def test_default_profile_makes_one_obstacle_of_a_wide_tables_legs():
 
 
 def test_lone_obstacle_counts_one():
-    """SPEC §3.1 step 7: the count after merging. The seed publishes the number of range
+    """docs/design.md#laser-processing, step 7: the count after merging. The seed publishes the number of range
     jumps, 0 here, and its mixer then takes this obstacle for none."""
     assert centre_of([Circle((2.0, 0.1), 0.3)]).n_obstacles == 1
 
@@ -189,7 +189,7 @@ def test_count_is_of_obstacles_after_merging():
 def test_objects_with_only_dropped_beams_between_them_are_apart():
     """Two cylinders 3 m apart at similar ranges with nothing behind them (inf between): with
     ``split_at_dropouts`` (the default) they are 2 obstacles and O_s is on the nearer one's
-    surface. Without it no kept range jumps between them (SPEC §3.1 step 2 as written): one
+    surface. Without it no kept range jumps between them (step 2 as written): one
     obstacle, and O_s lies in the empty gap."""
     near, far = Circle((2.0, 1.5), 0.2), Circle((2.1, -1.5), 0.2)
     c = centre_of([near, far])
