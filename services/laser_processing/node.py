@@ -1,7 +1,7 @@
 """laser_processing: NS/scan_raw → NS/spiral/center ([d, θ] of O_s, NaN when no obstacle),
 NS/spiral/nbObst (obstacles after merging) and the markers NS/viz/{obstacle, oc, ob, op, os}
-(docs/design.md#laser-processing, App. B), each stamped with the scan's stamp. NS/joint_states' wheels carry O_s while
-it is behind the laser's field of view (memory.py)."""
+(docs/design.md#laser-processing, App. B), each stamped with the scan's stamp. NS/joint_states'
+wheels carry O_s while it is behind the laser's field of view (memory.py)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""Laser processing (thesis §3.1, App. B ``LASER_PROCESSING``; docs/design.md#laser-processing): the spiral centre O_s
-on the nearest obstacle of one 2-D scan. Pure numpy functions of the ranges, no I/O.
+"""Laser processing (thesis §3.1, App. B ``LASER_PROCESSING``; docs/design.md#laser-processing):
+the spiral centre O_s on the nearest obstacle of one 2-D scan. Pure numpy functions of the
+ranges, no I/O.
 
 Frames: the robot frame has its origin at the base centre, x forward, y left, in metres. The
 laser sits ``laser_x_m`` ahead of the centre (``common/robot.toml``), facing forward; beam ``i``
@@ -8,7 +9,7 @@ points at ``angle_min + i·angle_increment`` (rad).
 Where the seed code (App. B) is ambiguous or wrong, these choices hold, and the oracle in
 ``tests/laser_processing/seed_port.py`` makes the same ones:
 
-- Clusters split where consecutive *kept* ranges jump (docs/design.md#laser-processing, step 2) and, with
+- Clusters split where consecutive *kept* ranges jump (step 2) and, with
   ``split_at_dropouts`` (the default), also where one or more beams were dropped between two
   kept ones. The seed compares each kept beam with the raw beam before it, which may be a
   dropped one: it splits after every inf, too far or negative beam (after a too near one unless
@@ -157,8 +158,9 @@ class SpiralCenter:
         return self.oc, self.ob, self.op, self.os
 
     def markers(self) -> dict[str, Point | np.ndarray]:
-        """What ``NS/viz/<name>`` shows (docs/design.md#processes-and-keys): for each of ``MARKER_NAMES`` its (x, y), NaN
-        when absent, and under ``"obstacle"`` the obstacle's points (N, 2)."""
+        """What ``NS/viz/<name>`` shows (docs/design.md#processes-and-keys): for each of
+        ``MARKER_NAMES`` its (x, y), NaN when absent, and under ``"obstacle"`` the obstacle's
+        points (N, 2)."""
         out: dict[str, Point | np.ndarray] = {
             name: point if point is not None else (math.nan, math.nan)
             for name, point in zip(MARKER_NAMES, self.points, strict=True)

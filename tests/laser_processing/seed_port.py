@@ -7,7 +7,7 @@ threshold 0.15 m, the merge threshold 1.0 m, the loops of ``callback_laser``, ``
 ``CHANGE`` where it is made, are the ones ``services/laser_processing/processing.py`` makes (its
 docstring gives the reasons):
 
-1. clusters split where consecutive *kept* ranges jump (docs/design.md#laser-processing, step 2) and, with
+1. clusters split where consecutive *kept* ranges jump (docs/design.md#laser-processing) and, with
    ``split_at_dropouts``, also where beams were dropped between two kept ones; ids start at 0;
 2. merging visits every pair of distinct clusters once and relabels transitively;
 3. the nearest obstacle is every point carrying its id, not one run of indices;
@@ -91,7 +91,7 @@ class StaticObst:  # the seed's staticObst_class, its publishers and its print("
         # CHANGE 1: the seed tests abs(msg.ranges[i-1] - msg.ranges[i]) >= pcThreshold (for
         # i != 0), i-1 the previous RAW beam, possibly a dropped one: it splits after an inf, too
         # far or negative beam (after a too near one unless within the threshold) and never
-        # after a NaN. The port compares with the previous KEPT range (docs/design.md#laser-processing, step 2) and,
+        # after a NaN. The port compares with the previous KEPT range (step 2) and,
         # with splitAtDropouts, also splits where that kept beam is not i-1 (one or more beams
         # dropped between): the seed's split after an inf, whatever encodes "no return".
         previous = None
@@ -190,7 +190,7 @@ class StaticObst:  # the seed's staticObst_class, its publishers and its print("
         # List of couple to merge
         groupListObstacle = []
         # Compute the minimal distance between the clusters
-        # CHANGE 2 (the fix of step 4, docs/design.md#laser-processing): every pair of distinct clusters once. The seed
+        # CHANGE 2 (the fix of step 4): every pair of distinct clusters once. The seed
         # loops `for c1 in range(self.numberOfObstacle - 1): for c2 in range(c1, ...)`, pairing
         # each cluster with itself and stopping one short when the ids start at 0.
         nbClusters = len(Xid)

@@ -1,4 +1,5 @@
-"""The shipped parameter file: every default once, and the seed's values (docs/design.md#profiles)."""
+"""The shipped parameter file: every default once, and the seed's values
+(docs/design.md#profiles)."""
 
 from __future__ import annotations
 
@@ -29,15 +30,16 @@ def test_defaults_are_the_seeds_values():
     assert p.cluster_jump_m == seed_port.PC_THRESHOLD_M
     assert p.split_at_dropouts is True  # the seed splits after an inf return
     assert p.merge_distance_m == seed_port.MERGE_THRESHOLD_M
-    assert p.barycentre_radius_m == 2 * 0.75  # 2·d*, d* the spiral's default (docs/design.md#spiral-controller)
+    assert p.barycentre_radius_m == 2 * 0.75  # 2·d*, d* the spiral's default
     assert p.barycentre == "local"
     assert load_robot().laser_x_m == seed_port.LASER_X_M
 
 
 def test_thesis_profile_is_spec_3_1_exactly():
-    """docs/design.md#laser-processing defines O_b as the local barycentre; the thesis profile is its laws and
-    parameters exactly: the default profile differs only by its remedies, a merge distance
-    wide enough to make one obstacle of a table's legs and a memory of O_s out of view."""
+    """docs/design.md#laser-processing defines O_b as the local barycentre; the thesis
+    profile is its laws and parameters exactly: the default profile differs only by its
+    remedies, a merge distance wide enough to make one obstacle of a table's legs and a memory
+    of O_s out of view."""
     remedies = {"merge_distance_m", "memory_s"}
     with PARAMS_FILE.open("rb") as f:
         assert set(tomllib.load(f)["profile"]["thesis"]) == remedies

@@ -175,8 +175,8 @@ def test_default_profile_makes_one_obstacle_of_a_wide_tables_legs():
 
 
 def test_lone_obstacle_counts_one():
-    """docs/design.md#laser-processing, step 7: the count after merging. The seed publishes the number of range
-    jumps, 0 here, and its mixer then takes this obstacle for none."""
+    """docs/design.md#laser-processing, step 7: the count after merging. The seed publishes
+    the number of range jumps, 0 here, and its mixer then takes this obstacle for none."""
     assert centre_of([Circle((2.0, 0.1), 0.3)]).n_obstacles == 1
 
 
