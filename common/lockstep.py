@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
 
 from common.messages import Clock
 
@@ -35,6 +36,10 @@ def on_scan(clock: Clock) -> int | None:
 
 def on_image(clock: Clock) -> int | None:
     return clock.ns if clock.image else None
+
+
+def on_depth(clock: Clock) -> int | None:
+    return clock.ns if clock.depth else None
 
 
 def on_scan_or_image(clock: Clock) -> int | None:
@@ -107,3 +112,45 @@ class TickGate:
         while self._pending and self._complete(self._pending[0]):
             ready.append(self._pending.popleft())
         return ready
+
+
+def holdup(
+    waiting: Iterable[str],
+    publishers: Mapping[str, str],
+    infos: Mapping[str, Mapping[str, Any]],
+    busy_limit_s: float,
+) -> tuple[str | None, str]:
+    """Which stage holds a stalled tick up, and why (a sentence for a person).
+
+    From the keys ``waiting`` (what the sim waits for), follow each missing input to the stage
+    that publishes it (``publishers``: key -> service) and read its state in ``infos`` (each
+    service's info reply: ``waiting_for``, ``busy_s``, ``failed``), until a stage that does not
+    answer (frozen), is busy past ``busy_limit_s`` on one message (hung in a computation), or
+    waits for nothing and yet published nothing for the tick (its computation fails, say).
+    The stage is None where no stage publishes a key waited for.
+    """
+    keys = sorted(waiting)
+    chain: list[str] = []
+    visited: set[str] = set()
+    while True:
+        stages = sorted({publishers[k] for k in keys if k in publishers})
+        if not stages:
+            return None, f"no stage publishes {', '.join(keys)}"
+        stage = stages[0]
+        chain.append(f"{stage} (for {', '.join(keys)})")
+        trail = " <- ".join(chain)
+        info = infos.get(stage)
+        if info is None:
+            return stage, f"{stage} does not answer (frozen or gone): {trail}"
+        if stage in visited:
+            return stage, f"{stage} waits on itself round a cycle: {trail}"
+        visited.add(stage)
+        if info.get("busy_s", 0.0) > busy_limit_s:
+            busy = info["busy_s"]
+            return stage, f"{stage} has been busy {busy:.1f} s on one message: {trail}"
+        upstream = sorted(info.get("waiting_for", []))
+        if not upstream:
+            failed = ", ".join(f"{k} x{n}" for k, n in sorted(info.get("failed", {}).items()))
+            detail = f"; its failures: {failed}" if failed else ""
+            return stage, f"{stage} waits for no input yet sent none{detail}: {trail}"
+        keys = upstream

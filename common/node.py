@@ -270,6 +270,7 @@ class Node:
         self._declared: list[Any] = []
         self._publishes: list[str] = []
         self._token: zenoh.LivelinessToken | None = None
+        self._busy_since: float | None = None  # when the event being dispatched began
         self.on("clock", self._on_clock)
 
     @property
@@ -462,8 +463,22 @@ class Node:
             "dropped": self.drops.snapshot(),
             "failed": self.failures.snapshot(),
             "episode": self.episode,
+            # For a stall's diagnosis (common.lockstep.holdup): what the oldest pending tick
+            # waits for, and how long the dispatch thread has been on its current message.
+            "waiting_for": self.waiting_for(),
+            "busy_s": self.busy_s(),
             **self._info,
         }
+
+    def waiting_for(self) -> list[str]:
+        """The keys of the inputs the lockstep gates' oldest pending ticks wait for."""
+        topics = {topic for gate, _ in self._gates for topic in gate.missing()}
+        return sorted(TOPICS[t].key(self.namespace) for t in topics)
+
+    def busy_s(self) -> float:
+        """How long the dispatch thread has been handling its current message (0: idle)."""
+        since = self._busy_since
+        return 0.0 if since is None else time.monotonic() - since
 
     def _reply_info(self, query: zenoh.Query) -> None:
         query.reply(info_key(self.namespace, self.name), json.dumps(self.info()))
@@ -502,9 +517,13 @@ class Node:
                 event = self._events.get(timeout=timeout)
             except queue.Empty:
                 event = None
-            if event is not None:
-                event()
-            self._run_due_timers()
+            self._busy_since = time.monotonic()
+            try:
+                if event is not None:
+                    event()
+                self._run_due_timers()
+            finally:
+                self._busy_since = None
 
     def _run_due_timers(self) -> None:
         now = time.monotonic()
@@ -522,6 +541,24 @@ class Node:
         for entity in reversed(self._declared):
             entity.undeclare()
         self._declared.clear()
+
+
+def query_infos(
+    session: zenoh.Session, namespace: str, timeout_s: float
+) -> dict[str, dict[str, Any]]:
+    """Each service's info reply in ``namespace``, by name (a service that does not answer
+    within ``timeout_s`` is absent)."""
+    infos = {}
+    for reply in session.get(info_key(namespace, "*"), timeout=timeout_s):
+        if reply.ok is None:
+            log.warning("an info query failed: %s", reply.err.payload.to_string())
+            continue
+        try:
+            info = json.loads(reply.ok.payload.to_bytes())
+            infos[str(info["name"])] = info
+        except (ValueError, KeyError, TypeError) as exc:
+            log.warning("unreadable info reply on %s: %s", reply.ok.key_expr, exc)
+    return infos
 
 
 def restore_defaults(state: Any) -> None:

@@ -41,13 +41,12 @@ import numpy as np
 import zenoh
 
 from common.messages import MessageError
-from common.node import add_connection_args, configure_logging, zenoh_config
+from common.node import add_connection_args, configure_logging, query_infos, zenoh_config
 from common.topics import (
     DEFAULT_NAMESPACE,
     TOPICS,
     Topic,
     check_namespace,
-    info_key,
     liveliness_key,
     topic_for_key,
 )
@@ -304,16 +303,7 @@ def live_services(session: zenoh.Session, namespace: str) -> list[ServiceInfo]:
         )
         if reply.ok is not None
     }
-    infos: dict[str, dict[str, Any]] = {}
-    for reply in session.get(info_key(namespace, "*"), timeout=QUERY_TIMEOUT_S):
-        if reply.ok is None:
-            log.warning("an info query failed: %s", reply.err.payload.to_string())
-            continue
-        try:
-            info = json.loads(reply.ok.payload.to_bytes())
-            infos[str(info["name"])] = info
-        except (ValueError, KeyError, TypeError) as exc:
-            log.warning("unreadable info reply on %s: %s", reply.ok.key_expr, exc)
+    infos = query_infos(session, namespace, QUERY_TIMEOUT_S)
     names = sorted(alive | set(infos))
     return [ServiceInfo(n, n in alive, infos.get(n)) for n in names]
 

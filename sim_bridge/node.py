@@ -6,6 +6,10 @@ Clock (SPEC §5.4): *realtime* steps one control tick per control period of wall
 the latest commands; *lockstep* steps only once the mixer's commands for the current tick have
 arrived, or after ``lockstep_deadline_s`` of wall time (a miss, counted in the truth). Either way
 the clock starts only once every service named by ``--await`` is alive.
+
+A lockstep sim that misses ``MISSES_IN_A_ROW_LIMIT`` deadlines in a row stops with an error
+naming the stage that holds the ticks up (:func:`common.lockstep.holdup`, from the services'
+info replies), rather than stepping one tick per deadline for hours behind a hung stage.
 """
 
 from __future__ import annotations
@@ -18,14 +22,18 @@ import time
 from collections.abc import Callable
 
 from common.liveliness import Liveliness
+from common.lockstep import holdup
 from common.messages import JointTrajectory, Twist
-from common.node import Node, Service, run_service
+from common.node import Node, Service, query_infos, run_service
 from common.robot import load_robot
 from sim_bridge.params import PARAMS_FILE, SimParams
 from sim_bridge.scenario import load_scenario
 from sim_bridge.sim import Simulation, Tick
 
 log = logging.getLogger(__name__)
+
+MISSES_IN_A_ROW_LIMIT = 50  # lockstep: deadlines missed in a row that end the run (a stalled stage)
+INFO_TIMEOUT_S = 2.0  # to wait for the services' info replies
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +57,16 @@ class Commands:
 
     def arrived_for(self, tick_ns: int) -> Callable[[], bool]:
         return lambda: self.cmd_vel_ns >= tick_ns and self.head_ns >= tick_ns
+
+    def missing(self, node: Node, tick_ns: int) -> list[str]:
+        """The keys of the commands for ``tick_ns`` that have not arrived."""
+        stamps = {"cmd_vel": self.cmd_vel_ns, "head_command": self.head_ns}
+        return [node.key(topic) for topic, ns in stamps.items() if ns < tick_ns]
+
+
+def publishers_of(infos: dict[str, dict]) -> dict[str, str]:
+    """key -> the service that publishes it, from the services' info replies."""
+    return {key: name for name, info in infos.items() for key in info.get("publishes", [])}
 
 
 def build(
@@ -91,6 +109,16 @@ def build(
         out["joint_states"].put(tick.joint_states)
         out["truth"].put(tick.truth)
 
+    def stalled(waiting: list[str], publishers: dict[str, str]) -> str:
+        """Why lockstep stalled, naming the stage that holds the ticks up."""
+        infos = query_infos(node.session, node.namespace, INFO_TIMEOUT_S)
+        stage, why = holdup(waiting, publishers, infos, params.lockstep_deadline_s)
+        return (
+            f"lockstep stalled: {MISSES_IN_A_ROW_LIMIT} deadlines of "
+            f"{params.lockstep_deadline_s:g} s missed in a row; held up by "
+            f"{stage or 'no stage'}: {why}"
+        )
+
     def loop(stop: threading.Event) -> None:
         node.announce()
         liveliness = Liveliness(node.session, node.namespace)
@@ -103,16 +131,29 @@ def build(
             raise RuntimeError(
                 f"not alive after {params.await_timeout_s:.0f} s: {', '.join(sorted(missing))}"
             )
+        # Who publishes what, while every stage still answers: a frozen one cannot later.
+        publishers = (
+            publishers_of(query_infos(node.session, node.namespace, INFO_TIMEOUT_S))
+            if node.lockstep
+            else {}
+        )
         log.info("clock starts (%s) with %s", node.clock_mode, scenario.name)
         tick = sim.sample()
         next_wall = time.monotonic()
+        misses_in_a_row = 0
         try:
             while not stop.is_set():
                 publish(tick)
                 if node.lockstep:
                     deadline = time.monotonic() + params.lockstep_deadline_s
-                    if not node.dispatch(deadline, commands.arrived_for(tick.clock.ns)):
+                    if node.dispatch(deadline, commands.arrived_for(tick.clock.ns)):
+                        misses_in_a_row = 0
+                    else:
                         sim.record_deadline_miss()
+                        misses_in_a_row += 1
+                        if misses_in_a_row >= MISSES_IN_A_ROW_LIMIT and not stop.is_set():
+                            waiting = commands.missing(node, tick.clock.ns)
+                            raise RuntimeError(stalled(waiting, publishers))
                 else:
                     next_wall += params.control_period_s
                     node.dispatch(next_wall)

@@ -320,3 +320,24 @@ def test_a_clock_that_goes_back_starts_a_new_episode(router, namespace, client) 
         node.close()
     assert fired == [(0, 0), (period, period), (0, 0)]
     assert new_episodes == [0]
+
+
+def test_info_says_what_a_pending_tick_waits_for(router, namespace, client) -> None:
+    """For a stall's diagnosis: the inputs the oldest pending tick lacks, and how long the
+    dispatch thread has been on one message (0 when idle)."""
+    clocked = threading.Event()
+    with zenoh.open(client_config(router)) as session:
+        node = Node("waiting", session, namespace, clock_mode="lockstep")
+        node.on("clock", lambda _clock: clocked.set())
+        node.trigger(lambda: None, when=every_tick, needs={"vf": every_tick})
+        thread, stop = spin_in_thread(node)
+        wait_alive(client, namespace, "waiting")
+        assert node.info()["waiting_for"] == []
+        publishers(client, namespace, "clock")["clock"].put(Clock(Time(), 0, 10).encode())
+        assert clocked.wait(WAIT_S)
+        info = node.info()
+        stop.set()
+        thread.join(WAIT_S)
+        node.close()
+    assert info["waiting_for"] == [TOPICS["vf"].key(namespace)]
+    assert 0.0 <= info["busy_s"] < WAIT_S
