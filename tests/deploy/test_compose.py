@@ -89,18 +89,25 @@ def test_a_composed_node_that_dies_takes_its_token_down_and_stops_the_process(
     composed, monkeypatch, client, namespace
 ) -> None:
     real_spin = Node.spin
+    seen = threading.Event()  # the test saw the token: the node may break
 
     def spin(node: Node, stop: threading.Event) -> None:
         if node.name != "broken":
             real_spin(node, stop)
             return
         node.announce()
+        seen.wait(WAIT_S)
         raise RuntimeError("the dispatch thread broke")
 
     monkeypatch.setattr(Node, "spin", spin)
     liveliness = Liveliness(client, namespace)
     token_seen: list[bool] = []
-    loop = SimLoop(lambda: token_seen.append(not liveliness.wait_for(["broken"], WAIT_S)))
+
+    def see_the_token() -> None:
+        token_seen.append(not liveliness.wait_for(["broken"], WAIT_S))
+        seen.set()
+
+    loop = SimLoop(see_the_token)
     try:
         assert composed(loop, []) == 1
         assert token_seen == [True]
