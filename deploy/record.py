@@ -320,6 +320,7 @@ def metrics(
     wall_s: float,
     rss_mb: dict[str, float] | None = None,
     error: str | None = None,
+    failed: dict[str, int] | None = None,
 ) -> dict[str, Any]:
     """``metrics.json``; every key is documented in docs/record.md#metricsjson."""
     truth, status = record.truth, record.status
@@ -354,6 +355,7 @@ def metrics(
         "final_pose_error_deg": final_pose_error_deg,
         "deadline_misses": record.deadline_misses,
         "dropped_messages": {**dropped, "recorder": record.dropped},
+        "failed_computations": failed or {},
         "latency_ms": latencies_ms(record),
         "rss_mb": rss_mb or {},
     }

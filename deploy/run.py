@@ -200,8 +200,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         wall_s=time.monotonic() - started,
         rss_mb=rss_mb,
         error=error,
+        failed=failed,
     )
-    result["failed_computations"] = failed  # beside dropped_messages: a fault, not an input
     (config.out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     write_trace(config.out / "trace.csv", recorder.record)
     if config.report:
