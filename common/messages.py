@@ -776,6 +776,7 @@ class Clock(Message):
     period_ns: int = 0
     scan: bool = False
     image: bool = False
+    depth: bool = False  # the head camera's depth was rendered (at scan ticks, when it is)
 
     @property
     def ns(self) -> int:
@@ -788,6 +789,7 @@ class Clock(Message):
             "period_ns": self.period_ns,
             "scan": self.scan,
             "image": self.image,
+            "depth": self.depth,
         }
 
     @classmethod
@@ -798,4 +800,5 @@ class Clock(Message):
             r.int("period_ns", minimum=1),
             r.bool("scan"),
             r.bool("image"),
+            r.bool("depth"),
         )

@@ -1,6 +1,8 @@
 """sim: the MuJoCo world as a service (SPEC §5). Subscribes NS/mobile_base_controller/cmd_vel and
-NS/head_controller/command; publishes NS/clock, NS/scan_raw, NS/xtion/rgb/image_raw,
-NS/joint_states and NS/sim/truth, each stamped with the sim time it was sampled at.
+NS/head_controller/command; publishes NS/clock, NS/scan_raw, NS/xtion/rgb/image_raw (and, with
+``depth_camera``, NS/xtion/depth_registered/image_raw at each scan), NS/joint_states and
+NS/sim/truth, each stamped with the sim time it was sampled at. A scenario whose obstacles
+overlap the robot's start, the goal pose or the tag is refused (exit 2, both named).
 
 Clock (SPEC §5.4): *realtime* steps one control tick per control period of wall time and applies
 the latest commands; *lockstep* steps only once the mixer's commands for the current tick have
@@ -27,6 +29,7 @@ from common.messages import JointTrajectory, Twist
 from common.node import Node, Service, query_infos, run_service
 from common.robot import load_robot
 from sim_bridge.params import PARAMS_FILE, SimParams
+from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import load_scenario
 from sim_bridge.sim import Simulation, Tick
 
@@ -74,13 +77,15 @@ def build(
 ) -> Callable[[threading.Event], None]:
     scenario = load_scenario(args.scenario)
     robot = load_robot()
-    sim = Simulation(scenario, robot, params)
+    check_placement(scenario, robot)
+    sim = Simulation(scenario, robot, params, depth=params.depth_camera)
     commands = Commands()
     out = {
         "clock": node.publisher("clock"),
         "scan": node.publisher("scan"),
         # Realtime: a late frame is worth less than the next one; lockstep loses nothing.
         "image": node.publisher("image", drop_when_congested=not node.lockstep),
+        "depth": node.publisher("depth", drop_when_congested=not node.lockstep),
         "joint_states": node.publisher("joint_states"),
         "truth": node.publisher("truth"),
     }
@@ -106,6 +111,8 @@ def build(
             out["scan"].put(tick.scan)
         if tick.image is not None:
             out["image"].put(tick.image)
+        if tick.depth is not None:
+            out["depth"].put(tick.depth)
         out["joint_states"].put(tick.joint_states)
         out["truth"].put(tick.truth)
 

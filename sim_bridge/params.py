@@ -39,6 +39,7 @@ class SimParams:
     tag_margin_cells: int
     tag_cell_px: int
     tag_thickness_m: float
+    depth_camera: bool
     clearance_max_m: float
     lockstep_deadline_s: float
     await_timeout_s: float

@@ -281,8 +281,7 @@ def placement_problems(scenario: Scenario, robot: Robot) -> list[str]:
         for name, (x, y) in places:
             if any(float(footprint_distance(fp, x, y)) < r for fp in low):
                 problems.append(
-                    f"{_named(i, obstacle)} overlaps {name} (radius {r:g} m at "
-                    f"({x:.2f}, {y:.2f}))"
+                    f"{_named(i, obstacle)} overlaps {name} (radius {r:g} m at ({x:.2f}, {y:.2f}))"
                 )
         level = [fp for fp in parts if fp.bottom < tag_z[1] and fp.top > tag_z[0]]
         if any(segment_interval(fp, *face) is not None for fp in level):

@@ -168,7 +168,12 @@ class Simulation:
             image = self.render_image()
         depth = self.render_depth() if scan is not None and self._depth is not None else None
         clock = Clock(
-            Time.from_ns(now), self._tick, self._period_ns, scan is not None, image is not None
+            Time.from_ns(now),
+            self._tick,
+            self._period_ns,
+            scan is not None,
+            image is not None,
+            depth is not None,
         )
         return Tick(clock, self.joint_states(), scan, image, self.truth(), depth)
 

@@ -6,15 +6,17 @@ wheels carry O_s while it is behind the laser's field of view (memory.py)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 
 import numpy as np
 
-from common.lockstep import on_scan
+from common.lockstep import on_depth, on_scan
 from common.messages import (
     Float32MultiArray,
     Header,
+    Image,
     Int32,
     JointState,
     LaserScan,
@@ -25,6 +27,16 @@ from common.messages import (
 from common.node import Node, Service, run_service
 from common.odometry import Odometry
 from common.robot import load_robot
+from services.laser_processing.depth import (
+    CameraMount,
+    DepthMemory,
+    LaserGeometry,
+    depth_points,
+    fuse,
+    recall_points,
+    remember,
+    virtual_scan,
+)
 from services.laser_processing.memory import ObstacleMemory, recall
 from services.laser_processing.processing import PARAMS_FILE, LaserParams, spiral_center
 
@@ -53,9 +65,19 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     center_out = node.publisher("spiral_center")
     count_out = node.publisher("nb_obst")
     viz = {name: node.publisher(f"viz_{name}") for name in ("obstacle", *MARKER_COLOURS)}
+    fused_out = node.publisher("scan_fused")
+    depth_out = node.publisher("viz_depth") if params.depth_fusion else None
+    mount, laser = CameraMount.of(robot), LaserGeometry.of(robot)
+    depth_band_m = (
+        params.depth_height_margin_m,
+        robot.body_height_m + params.depth_height_margin_m,
+    )
     latest: list[LaserScan] = []
     wheels: list[Odometry] = []
+    pan: list[float] = []
+    depth_image: list[Image] = []  # the latest depth image, not yet folded into memory
     memory = [ObstacleMemory()]
+    depth_memory = [DepthMemory()]
 
     def store(scan: LaserScan) -> None:
         latest[:] = [scan]
@@ -66,9 +88,48 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
                 msg.position_of(robot.wheel_left_joint), msg.position_of(robot.wheel_right_joint)
             )
         ]
+        pan[:] = [msg.position_of(robot.head_pan_joint)]
+
+    def on_depth_image(msg: Image) -> None:
+        if msg.encoding != Image.DEPTH_ENCODING:
+            raise ValueError(f"expected {Image.DEPTH_ENCODING} depth, got {msg.encoding!r}")
+        depth_image[:] = [msg]
+
+    def fused(scan: LaserScan) -> LaserScan:
+        """The scan with the depth returns (with memory) fused in: what the rest judges by."""
+        if depth_out is None:
+            return scan
+        seen = np.empty((0, 2))
+        if depth_image:  # with the pan of the scan's tick (lockstep: both of that tick)
+            image = depth_image.pop().to_array()
+            seen = depth_points(
+                image, pan[0] if pan else 0.0, mount, *depth_band_m, params.depth_stride_px
+            )
+        t = scan.header.stamp.s
+        depth_memory[0] = remember(
+            depth_memory[0],
+            seen,
+            t,
+            wheels[0] if wheels else None,
+            robot,
+            params.depth_memory_s,
+            params.depth_memory_cell_m,
+            params.depth_memory_max_points,
+        )
+        points = recall_points(depth_memory[0], t, params.depth_memory_s)
+        depth_out.put(
+            PointCloud(
+                Header(scan.header.stamp, FRAME), np.column_stack([points, np.zeros(len(points))])
+            )
+        )
+        if len(points) == 0:
+            return scan
+        ranges = fuse(scan.ranges, virtual_scan(points, laser, scan.range_max))
+        return dataclasses.replace(scan, ranges=ranges)
 
     def process() -> None:
-        scan = latest[0]
+        scan = fused(latest[0])
+        fused_out.put(scan)
         found = spiral_center(
             scan.ranges, scan.angle_min, scan.angle_increment, params, robot.laser_x_m
         )
@@ -101,14 +162,19 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         """The sim restarted: the remembered O_s and the wheel angles are another episode's."""
         latest.clear()
         wheels.clear()
+        pan.clear()
+        depth_image.clear()
         memory[0] = ObstacleMemory()
+        depth_memory[0] = DepthMemory()
 
     node.on_new_episode(new_episode)
     node.on("scan", store)
     node.on("joint_states", on_joints)
-    node.trigger(
-        process, topics=["scan"], when=on_scan, needs={"scan": on_scan, "joint_states": on_scan}
-    )
+    needs = {"scan": on_scan, "joint_states": on_scan}
+    if depth_out is not None:
+        node.on("depth", on_depth_image)
+        needs["depth"] = on_depth
+    node.trigger(process, topics=["scan"], when=on_scan, needs=needs)
 
 
 SERVICE = Service("laser_processing", __doc__.split("\n")[0], LaserParams, PARAMS_FILE, build)

@@ -88,9 +88,27 @@ class LaserParams:
     memory_s: float
     memory_fov_margin_deg: float
     memory_max_beyond_deg: float
+    depth_fusion: bool
+    depth_height_margin_m: float
+    depth_stride_px: int
+    depth_memory_s: float
+    depth_memory_cell_m: float
+    depth_memory_max_points: int
 
     def check(self) -> None:
-        params.positive(self, "cluster_jump_m", "barycentre_radius_m")
+        params.positive(
+            self,
+            "cluster_jump_m",
+            "barycentre_radius_m",
+            "depth_height_margin_m",
+            "depth_stride_px",
+            "depth_memory_cell_m",
+            "depth_memory_max_points",
+        )
+        if not self.depth_memory_s >= 0:
+            raise ParamError(
+                f"parameter 'depth_memory_s': expected >= 0, got {self.depth_memory_s!r}"
+            )
         if not self.merge_distance_m >= 0:
             raise ParamError(
                 f"parameter 'merge_distance_m': expected >= 0, got {self.merge_distance_m!r}"

@@ -1,8 +1,9 @@
 """mixer: NS/ibvs/cmd, NS/spiral/cmd, NS/joint_states, NS/spiral/center, NS/spiral/nbObst,
-NS/ibvs/vf and NS/scan_raw (its guard) → NS/mobile_base_controller/cmd_vel,
-NS/head_controller/command, NS/mix/mode and NS/mix/status, at rate_hz (thesis §3.2, App. F;
-SPEC §3.4). Realtime: on its own timer; lockstep: once per tick, when every input due at that
-tick has arrived.
+NS/ibvs/vf and NS/scan_fused (its guard and way checks: laser processing's obstacle picture,
+the laser's returns with the head camera's depth where it fuses them) →
+NS/mobile_base_controller/cmd_vel, NS/head_controller/command, NS/mix/mode and NS/mix/status,
+at rate_hz (thesis §3.2, App. F; docs/design.md#mixer). Realtime: on its own timer; lockstep:
+once per tick, when every input due at that tick has arrived.
 
 A tick whose computation fails (counted in the node's ``failed``) publishes a stop for that
 tick instead: zero cmd_vel and the head held at its measured angle, as for a stale input, and
@@ -51,7 +52,15 @@ from services.mixer.guard import scan_points
 from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
 from services.spiral.law import SpiralParams
 
-INPUTS = ("ibvs_cmd", "spiral_cmd", "spiral_center", "nb_obst", "joint_states", "vf", "scan")
+INPUTS = (
+    "ibvs_cmd",
+    "spiral_cmd",
+    "spiral_center",
+    "nb_obst",
+    "joint_states",
+    "vf",
+    "scan_fused",
+)
 COMMANDS = ("ibvs_cmd", "spiral_cmd")
 
 
@@ -228,7 +237,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         "nb_obst": on_count,
         "joint_states": on_joints,
         "vf": on_features,
-        "scan": on_laser,
+        "scan_fused": on_laser,
     }
     for topic, handler in handlers.items():
         node.on(topic, handler)
@@ -247,7 +256,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             "spiral_cmd": on_scan,
             "spiral_center": on_scan,
             "nb_obst": on_scan,
-            "scan": on_scan,
+            "scan_fused": on_scan,
         },
     )
 

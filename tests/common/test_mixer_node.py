@@ -65,7 +65,7 @@ def inputs_at(stamp_ns: int) -> dict[str, Message]:
         "spiral_cmd": Float32MultiArray(header, [0.0, 0.0, 0.0]),
         "spiral_center": Float32MultiArray(header, [math.nan, math.nan]),
         "nb_obst": Int32(header, 0),
-        "scan": scan,
+        "scan_fused": scan,
         "joint_states": JointState(header, joints, [0.0] * len(joints)),
     }
 
