@@ -85,10 +85,11 @@ def build(
         "scan": node.publisher("scan"),
         # Realtime: a late frame is worth less than the next one; lockstep loses nothing.
         "image": node.publisher("image", drop_when_congested=not node.lockstep),
-        "depth": node.publisher("depth", drop_when_congested=not node.lockstep),
         "joint_states": node.publisher("joint_states"),
         "truth": node.publisher("truth"),
     }
+    if params.depth_camera:
+        out["depth"] = node.publisher("depth", drop_when_congested=not node.lockstep)
 
     def on_cmd_vel(msg: Twist) -> None:
         sim.set_cmd_vel(msg.linear.x, msg.angular.z)

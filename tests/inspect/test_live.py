@@ -40,7 +40,7 @@ BEAMS = 666
 PUBLISHES = {
     "sim": {"scan", "image", "joint_states", "clock", "truth"},
     "detector": {"vf", "tag"},
-    "laser_processing": {"spiral_center", "nb_obst", "viz_obstacle"}
+    "laser_processing": {"spiral_center", "nb_obst", "viz_obstacle", "scan_fused", "viz_depth"}
     | {"viz_oc", "viz_ob", "viz_op", "viz_os"},
     "spiral": {"spiral_cmd"},
     "ibvs": {"ibvs_cmd"},
@@ -52,7 +52,7 @@ SUBSCRIBES = {
     "laser_processing": {"scan"},
     "spiral": {"spiral_center", "vf", "joint_states", "mix_mode"},
     "ibvs": {"vf", "joint_states"},
-    "mixer": {"ibvs_cmd", "spiral_cmd", "joint_states", "spiral_center", "nb_obst"},
+    "mixer": {"ibvs_cmd", "spiral_cmd", "joint_states", "spiral_center", "nb_obst", "scan_fused"},
 }
 
 
