@@ -5,6 +5,11 @@ the values come only from its TOML file, then from a profile's table, then from 
 name=value`` overrides on the command line. A name the dataclass does not declare, a name the
 file lacks, or a value of the wrong type raises :class:`ParamError` naming it and its source.
 
+Every field also says what values make sense, as ``Annotated`` metadata: a :class:`Range` for a
+number (``Positive``, ``NonNegative``, ... or one of its own), a :class:`OneOf` for a string;
+a value outside is the same clear error, whichever source it came from. ``check()`` methods keep
+only what involves several parameters.
+
 A file may hold ``[profile.NAME]`` tables whose keys replace the defaults when that profile is
 chosen (the ``thesis`` profile turns each remedy of the ``default`` profile off:
 docs/design.md#profiles).
@@ -13,11 +18,13 @@ docs/design.md#profiles).
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import typing
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 T = TypeVar("T")
 PROFILES = ("default", "thesis")
@@ -27,12 +34,66 @@ class ParamError(ValueError):
     """A bad parameter: names the parameter, where it came from and what was expected."""
 
 
+@dataclass(frozen=True)
+class Range:
+    """The numbers a parameter may take: each bound None (none) or inclusive (``ge``, ``le``)
+    or strict (``gt``, ``lt``); NaN never. Infinity passes an open upper bound (a remedy
+    turned off by an infinite distance)."""
+
+    ge: float | None = None
+    gt: float | None = None
+    le: float | None = None
+    lt: float | None = None
+
+    def problem(self, value: float) -> str | None:
+        """What is wrong with ``value`` ("expected > 0"), or None."""
+        bounds = []
+        ok = not math.isnan(value)
+        for op, bound, holds in (
+            (">=", self.ge, lambda b: value >= b),
+            (">", self.gt, lambda b: value > b),
+            ("<=", self.le, lambda b: value <= b),
+            ("<", self.lt, lambda b: value < b),
+        ):
+            if bound is not None:
+                bounds.append(f"{op} {bound:g}")
+                ok = ok and holds(bound)
+        return None if ok else f"expected {' and '.join(bounds) or 'a number'}"
+
+
+@dataclass(frozen=True)
+class OneOf:
+    """The strings a parameter may take."""
+
+    values: tuple[str, ...]
+
+    def problem(self, value: str) -> str | None:
+        return None if value in self.values else f"expected one of {', '.join(self.values)}"
+
+
+Positive = Annotated[float, Range(gt=0)]
+NonNegative = Annotated[float, Range(ge=0)]
+PositiveInt = Annotated[int, Range(gt=0)]
+NonNegativeInt = Annotated[int, Range(ge=0)]
+Degrees = Annotated[float, Range(ge=0, le=180)]  # a tolerance or margin, not a heading
+Fraction = Annotated[float, Range(ge=0, le=1)]
+Finite = Annotated[float, Range(gt=-math.inf, lt=math.inf)]
+
+
 def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", None) or str(tp)
 
 
 def _coerce(name: str, value: Any, tp: Any, source: str) -> Any:
-    """``value`` as type ``tp`` (int is accepted for float), or ParamError."""
+    """``value`` as type ``tp`` (int is accepted for float) and within what ``tp``'s
+    ``Annotated`` metadata allows, or ParamError."""
+    if typing.get_origin(tp) is Annotated:
+        value = _coerce(name, value, typing.get_args(tp)[0], source)
+        for rule in rules_of_type(tp):
+            problem = rule.problem(value)
+            if problem is not None:
+                raise ParamError(f"{source}: parameter {name!r}: {problem}, got {value!r}")
+        return value
     origin = typing.get_origin(tp)
     if origin is list:
         (item_tp,) = typing.get_args(tp)
@@ -79,7 +140,7 @@ def load(
     profile: str = "default",
 ) -> T:
     """Build ``cls`` from the TOML file at ``path``, a profile and overrides."""
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     fields = {f.name: hints[f.name] for f in dataclasses.fields(cls)}
     raw = read_toml(path)
     profiles = raw.pop("profile", {})
@@ -111,9 +172,21 @@ def load(
 
 def replace(params: T, **changes: Any) -> T:
     """A copy of ``params`` with some values changed, type-checked as overrides are."""
-    hints = typing.get_type_hints(type(params))
+    hints = typing.get_type_hints(type(params), include_extras=True)
     checked = {k: _coerce(k, v, hints[k], "replace") for k, v in changes.items()}
     return dataclasses.replace(params, **checked)  # type: ignore[type-var]
+
+
+def rules_of_type(tp: Any) -> list[Range | OneOf]:
+    """What an ``Annotated`` type declares its values may be (none for a plain type)."""
+    declared = typing.get_args(tp)[1:] if typing.get_origin(tp) is Annotated else ()
+    return [r for r in declared if isinstance(r, Range | OneOf)]
+
+
+def rules(cls: type) -> dict[str, Range | OneOf | None]:
+    """Each field of a parameters class and what it declares it may take (None: nothing)."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    return {f.name: next(iter(rules_of_type(hints[f.name])), None) for f in dataclasses.fields(cls)}
 
 
 def positive(params: Any, *names: str) -> None:
@@ -129,10 +202,21 @@ def as_dict(params: Any) -> dict[str, Any]:
 
 __all__ = [
     "PROFILES",
+    "Degrees",
+    "Finite",
+    "Fraction",
+    "NonNegative",
+    "NonNegativeInt",
+    "OneOf",
     "ParamError",
+    "Positive",
+    "PositiveInt",
+    "Range",
     "as_dict",
     "load",
     "parse_override",
     "positive",
     "replace",
+    "rules",
+    "rules_of_type",
 ]

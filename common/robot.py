@@ -7,10 +7,12 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 
 from common import params
+from common.params import Degrees, Finite, NonNegative, Positive, PositiveInt, Range
 
 ROBOT_FILE = Path(__file__).with_name("robot.toml")
 
@@ -19,55 +21,42 @@ ROBOT_FILE = Path(__file__).with_name("robot.toml")
 class Robot:
     """Geometry (metres), limits and sensors of the TIAGo-like robot; see ``robot.toml``."""
 
-    footprint_radius_m: float
-    body_height_m: float
-    base_mass_kg: float
-    wheel_radius_m: float
-    wheel_separation_m: float
+    footprint_radius_m: Positive
+    body_height_m: Positive
+    base_mass_kg: Positive
+    wheel_radius_m: Positive
+    wheel_separation_m: Positive
     wheel_left_joint: str
     wheel_right_joint: str
-    max_linear_mps: float
-    max_angular_radps: float
-    max_linear_accel_mps2: float
-    max_angular_accel_radps2: float
-    cmd_vel_timeout_s: float
-    laser_x_m: float
-    laser_z_m: float
-    laser_beams: int
-    laser_angle_min_rad: float
-    laser_angle_max_rad: float
-    laser_range_min_m: float
-    laser_range_max_m: float
-    laser_rate_hz: float
+    max_linear_mps: Positive
+    max_angular_radps: Positive
+    max_linear_accel_mps2: Positive
+    max_angular_accel_radps2: Positive
+    cmd_vel_timeout_s: Positive
+    laser_x_m: Finite
+    laser_z_m: NonNegative
+    laser_beams: Annotated[int, Range(ge=2)]
+    laser_angle_min_rad: Annotated[float, Range(ge=-math.pi, le=0)]
+    laser_angle_max_rad: Annotated[float, Range(ge=0, le=math.pi)]
+    laser_range_min_m: NonNegative
+    laser_range_max_m: Positive
+    laser_rate_hz: Positive
     head_pan_joint: str
     head_tilt_joint: str
-    head_pan_limit_deg: float
-    head_max_pan_speed_radps: float
-    head_delta_m: float
-    camera_width_px: int
-    camera_height_px: int
-    camera_f_px: float
-    camera_cx_px: float
-    camera_cy_px: float
-    camera_z_m: float
-    camera_rate_hz: float
-    depth_range_min_m: float
-    depth_range_max_m: float
+    head_pan_limit_deg: Degrees
+    head_max_pan_speed_radps: Positive
+    head_delta_m: Finite
+    camera_width_px: PositiveInt
+    camera_height_px: PositiveInt
+    camera_f_px: Positive
+    camera_cx_px: NonNegative
+    camera_cy_px: NonNegative
+    camera_z_m: Positive
+    camera_rate_hz: Positive
+    depth_range_min_m: Positive
+    depth_range_max_m: Positive
 
     def check(self) -> None:
-        params.positive(
-            self,
-            "footprint_radius_m",
-            "wheel_radius_m",
-            "wheel_separation_m",
-            "laser_beams",
-            "laser_rate_hz",
-            "camera_f_px",
-            "camera_rate_hz",
-            "max_linear_mps",
-            "max_angular_radps",
-            "depth_range_min_m",
-        )
         if not self.depth_range_min_m < self.depth_range_max_m:
             raise params.ParamError(
                 "parameters 'depth_range_min_m', 'depth_range_max_m': expected min < max, got "

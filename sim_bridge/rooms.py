@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from common import params
+from common.params import Degrees, NonNegative, NonNegativeInt, Positive, PositiveInt
 from common.robot import Robot, load_robot
 from common.scenario_file import ScenarioError
 from sim_bridge.scenario import OBSTACLE_TYPES, Obstacle, Scenario, Wall, parse_scenario
@@ -67,60 +68,48 @@ DIAGONAL = math.sqrt(2.0)
 class RoomParams:
     """See ``rooms.toml``: ranges [low, high] (m, deg), margins (m), the grid (m), the tries."""
 
-    timeout_s: float
-    tag_distance_m: list[float]
-    tag_bearing_deg: float
-    tag_yaw_jitter_deg: float
-    tag_size_m: float
-    tag_standoff_m: float
-    tag_id: int
-    tag_view_margin_m: float
-    obstacle_count: list[int]
-    max_height_m: float
-    blocker_start_m: float
-    blocker_goal_m: float
-    blocker_offset_m: float
-    scatter_lateral_m: float
-    box_side_m: list[float]
-    box_height_m: list[float]
-    cylinder_radius_m: list[float]
-    cylinder_height_m: list[float]
-    sphere_radius_m: list[float]
-    wall_length_m: list[float]
-    wall_thickness_m: list[float]
-    wall_height_m: list[float]
-    table_length_m: list[float]
-    table_width_m: list[float]
-    table_height_m: list[float]
-    chair_side_m: list[float]
-    chair_height_m: list[float]
-    armchair_depth_m: list[float]
-    armchair_width_m: list[float]
-    armchair_height_m: list[float]
-    l_sofa_length_m: list[float]
-    l_sofa_width_m: list[float]
-    l_sofa_height_m: list[float]
-    clear_margin_m: float
-    corridor_width_m: float
-    path_margin_m: float
-    cell_m: float
-    room_margin_m: float
-    obstacle_tries: int
-    room_tries: int
+    timeout_s: Positive
+    tag_distance_m: list[Positive]
+    tag_bearing_deg: Degrees
+    tag_yaw_jitter_deg: Degrees
+    tag_size_m: Positive
+    tag_standoff_m: Positive
+    tag_id: NonNegativeInt
+    tag_view_margin_m: NonNegative
+    obstacle_count: list[PositiveInt]
+    max_height_m: Positive
+    blocker_start_m: NonNegative
+    blocker_goal_m: NonNegative
+    blocker_offset_m: NonNegative
+    scatter_lateral_m: NonNegative
+    box_side_m: list[Positive]
+    box_height_m: list[Positive]
+    cylinder_radius_m: list[Positive]
+    cylinder_height_m: list[Positive]
+    sphere_radius_m: list[Positive]
+    wall_length_m: list[Positive]
+    wall_thickness_m: list[Positive]
+    wall_height_m: list[Positive]
+    table_length_m: list[Positive]
+    table_width_m: list[Positive]
+    table_height_m: list[Positive]
+    chair_side_m: list[Positive]
+    chair_height_m: list[Positive]
+    armchair_depth_m: list[Positive]
+    armchair_width_m: list[Positive]
+    armchair_height_m: list[Positive]
+    l_sofa_length_m: list[Positive]
+    l_sofa_width_m: list[Positive]
+    l_sofa_height_m: list[Positive]
+    clear_margin_m: NonNegative
+    corridor_width_m: Positive
+    path_margin_m: NonNegative
+    cell_m: Positive
+    room_margin_m: Positive
+    obstacle_tries: PositiveInt
+    room_tries: PositiveInt
 
     def check(self) -> None:
-        params.positive(
-            self,
-            "timeout_s",
-            "tag_size_m",
-            "tag_standoff_m",
-            "max_height_m",
-            "corridor_width_m",
-            "cell_m",
-            "room_margin_m",
-            "obstacle_tries",
-            "room_tries",
-        )
         hints = typing.get_type_hints(RoomParams)
         ranges = [name for name, hint in hints.items() if hint == list[float]]
         for name in ranges:

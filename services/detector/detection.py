@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import cv2
 import numpy as np
 
-from common.params import ParamError
+from common.params import NonNegative, NonNegativeInt, OneOf, Positive, PositiveInt
 
 REFINEMENTS = {
     "none": cv2.aruco.CORNER_REFINE_NONE,
@@ -26,24 +27,17 @@ PARAMS_FILE = Path(__file__).with_name("params.toml")
 class DetectorParams:
     """See ``params.toml``."""
 
-    corner_refinement: str
-    subpix_window_px: int
-    subpix_max_iterations: int
-    subpix_epsilon_px: float
-    min_marker_perimeter_rate: float
+    corner_refinement: Annotated[str, OneOf(REFINEMENTS)]
+    subpix_window_px: PositiveInt
+    subpix_max_iterations: PositiveInt
+    subpix_epsilon_px: Positive
+    min_marker_perimeter_rate: Positive
     edge_refinement: bool
-    edge_samples: int
-    edge_search_px: float
-    edge_step_px: float
-    window_margin: float
-    window_min_margin_px: int
-
-    def check(self) -> None:
-        if self.corner_refinement not in REFINEMENTS:
-            raise ParamError(
-                f"parameter 'corner_refinement': expected one of "
-                f"{', '.join(REFINEMENTS)}, got {self.corner_refinement!r}"
-            )
+    edge_samples: PositiveInt
+    edge_search_px: Positive
+    edge_step_px: Positive
+    window_margin: NonNegative
+    window_min_margin_px: NonNegativeInt
 
 
 def tag_dictionary() -> cv2.aruco.Dictionary:

@@ -11,11 +11,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 
 from common.camera import depth_from_tag, tag_features_problem
-from common.params import ParamError, positive
+from common.params import OneOf, Positive
 
 DEPTHS = ("fixed", "tag_size")
 
@@ -26,28 +27,14 @@ PARAMS_FILE = Path(__file__).with_name("params.toml")
 class IbvsParams:
     """See ``params.toml``."""
 
-    lambda_v: float
-    lambda_omega: float
-    lambda_pan: float
-    max_linear_mps: float
-    max_angular_radps: float
-    max_pan_radps: float
-    depth: str
-    depth_m: float
-
-    def check(self) -> None:
-        positive(
-            self,
-            "lambda_v",
-            "lambda_omega",
-            "lambda_pan",
-            "max_linear_mps",
-            "max_angular_radps",
-            "max_pan_radps",
-            "depth_m",
-        )
-        if self.depth not in DEPTHS:
-            raise ParamError(f"parameter 'depth': expected one of {', '.join(DEPTHS)}")
+    lambda_v: Positive
+    lambda_omega: Positive
+    lambda_pan: Positive
+    max_linear_mps: Positive
+    max_angular_radps: Positive
+    max_pan_radps: Positive
+    depth: Annotated[str, OneOf(DEPTHS)]
+    depth_m: Positive
 
     @property
     def gains(self) -> np.ndarray:

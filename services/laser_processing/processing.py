@@ -47,12 +47,20 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import numpy.typing as npt
 
 from common import params
-from common.params import ParamError
+from common.params import (
+    Degrees,
+    NonNegative,
+    OneOf,
+    ParamError,
+    Positive,
+    PositiveInt,
+)
 from common.robot import load_robot
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
@@ -78,50 +86,28 @@ Point = tuple[float, float]
 class LaserParams:
     """See ``params.toml``."""
 
-    range_min_valid_m: float
-    range_max_valid_m: float
-    cluster_jump_m: float
+    range_min_valid_m: NonNegative
+    range_max_valid_m: Positive
+    cluster_jump_m: Positive
     split_at_dropouts: bool
-    merge_distance_m: float
-    barycentre_radius_m: float
-    barycentre: str
-    memory_s: float
-    memory_fov_margin_deg: float
-    memory_max_beyond_deg: float
+    merge_distance_m: NonNegative
+    barycentre_radius_m: Positive
+    barycentre: Annotated[str, OneOf(BARYCENTRES)]
+    memory_s: NonNegative
+    memory_fov_margin_deg: Degrees
+    memory_max_beyond_deg: Degrees
     depth_fusion: bool
-    depth_height_margin_m: float
-    depth_stride_px: int
-    depth_memory_s: float
-    depth_memory_cell_m: float
-    depth_memory_max_points: int
+    depth_height_margin_m: Positive
+    depth_stride_px: PositiveInt
+    depth_memory_s: NonNegative
+    depth_memory_cell_m: Positive
+    depth_memory_max_points: PositiveInt
 
     def check(self) -> None:
-        params.positive(
-            self,
-            "cluster_jump_m",
-            "barycentre_radius_m",
-            "depth_height_margin_m",
-            "depth_stride_px",
-            "depth_memory_cell_m",
-            "depth_memory_max_points",
-        )
-        if not self.depth_memory_s >= 0:
-            raise ParamError(
-                f"parameter 'depth_memory_s': expected >= 0, got {self.depth_memory_s!r}"
-            )
-        if not self.merge_distance_m >= 0:
-            raise ParamError(
-                f"parameter 'merge_distance_m': expected >= 0, got {self.merge_distance_m!r}"
-            )
         if not self.range_min_valid_m < self.range_max_valid_m:
             raise ParamError(
                 "parameters 'range_min_valid_m', 'range_max_valid_m': expected min < max, got "
                 f"{self.range_min_valid_m!r}, {self.range_max_valid_m!r}"
-            )
-        if self.barycentre not in BARYCENTRES:
-            raise ParamError(
-                f"parameter 'barycentre': expected one of {', '.join(BARYCENTRES)}, "
-                f"got {self.barycentre!r}"
             )
 
 

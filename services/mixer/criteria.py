@@ -22,12 +22,20 @@ import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 
 from common.camera import depth_from_tag, tag_features_problem
 from common.odometry import Odometry
-from common.params import ParamError, positive
+from common.params import (
+    Degrees,
+    NonNegative,
+    OneOf,
+    ParamError,
+    Positive,
+    Range,
+)
 from common.robot import Robot
 from common.topics import MODE_IBVS, MODE_SPIRAL
 from services.mixer.approach import (
@@ -58,84 +66,66 @@ NO_CENTRE = (math.nan, math.nan)  # O_s when there is no obstacle
 class MixerParams:
     """See ``params.toml``."""
 
-    criterion: str
-    rate_hz: float
-    fixed_enter_m: float
-    fixed_exit_m: float
-    prediction_horizon_s: float
-    prediction_cone_deg: float
-    prediction_exit_m: float
-    on_spiral_tol_deg: float
-    head_aligned_tol_deg: float
-    arrive_px: float
-    arrive_hold_s: float
-    lost_timeout_s: float
-    input_timeout_s: float
+    criterion: Annotated[str, OneOf(CRITERIA)]
+    rate_hz: Positive
+    fixed_enter_m: Positive
+    fixed_exit_m: Positive
+    prediction_horizon_s: Positive
+    prediction_cone_deg: Degrees
+    prediction_exit_m: Positive
+    on_spiral_tol_deg: Degrees
+    head_aligned_tol_deg: Degrees
+    arrive_px: Positive
+    arrive_hold_s: NonNegative
+    lost_timeout_s: Positive
+    input_timeout_s: NonNegative
     fresh_features_only: bool
     track_lost_tag: bool
-    search_after_s: float
-    search_pan_speed_radps: float
-    search_turn_radps: float
-    search_timeout_s: float
-    clear_exit_s: float
-    prediction_max_enter_m: float
-    ibvs_safety_m: float
-    ibvs_min_distance_m: float
+    search_after_s: NonNegative
+    search_pan_speed_radps: Positive
+    search_turn_radps: Positive
+    search_timeout_s: Positive
+    clear_exit_s: NonNegative
+    prediction_max_enter_m: Positive
+    ibvs_safety_m: NonNegative
+    ibvs_min_distance_m: NonNegative
     head_limit_to_base: bool
     head_integrates_command: bool
-    head_resync_deg: float
+    head_resync_deg: Degrees
     pose_approach: bool
-    pose_approach_after_s: float
-    pose_gain_rho: float
-    pose_gain_alpha: float
-    pose_gain_beta: float
-    pose_handoff_m: float
-    pose_handoff_deg: float
-    leave_aligned_deg: float
-    leave_lookahead_m: float
-    leave_near_m: float
+    pose_approach_after_s: NonNegative
+    pose_gain_rho: Positive
+    pose_gain_alpha: Positive
+    pose_gain_beta: Annotated[float, Range(lt=0)]
+    pose_handoff_m: Positive
+    pose_handoff_deg: Degrees
+    leave_aligned_deg: Degrees
+    leave_lookahead_m: NonNegative
+    leave_near_m: NonNegative
     spiral_only_before_goal: bool
-    way_half_width_m: float
+    way_half_width_m: NonNegative
     spiral_needs_forward: bool
-    corridor_margin_m: float
+    corridor_margin_m: NonNegative
     guard: bool
-    guard_margin_m: float
-    guard_latency_s: float
-    guard_reverse_m: float
+    guard_margin_m: NonNegative
+    guard_latency_s: NonNegative
+    guard_reverse_m: NonNegative
     limit_commands: bool
 
     def check(self) -> None:
-        if self.criterion not in CRITERIA:
+        """What involves several parameters: the fixed criterion leaves the spiral farther
+        than it enters it, and the posture law is stable."""
+        if not self.fixed_exit_m > self.fixed_enter_m:
             raise ParamError(
-                f"parameter 'criterion': expected one of {', '.join(CRITERIA)}, "
-                f"got {self.criterion!r}"
-            )
-        positive(
-            self,
-            "rate_hz",
-            "prediction_horizon_s",
-            "arrive_px",
-            "lost_timeout_s",
-            "search_pan_speed_radps",
-            "search_turn_radps",
-            "search_timeout_s",
-            "prediction_max_enter_m",
-        )
-        if not self.guard_reverse_m >= 0:
-            raise ParamError(
-                f"parameter 'guard_reverse_m': expected >= 0, got {self.guard_reverse_m!r}"
+                f"parameter 'fixed_exit_m': expected > fixed_enter_m = {self.fixed_enter_m!r} "
+                f"(3→0 farther than 0→1), got {self.fixed_exit_m!r}"
             )
         self._check_posture_gains()
 
     def _check_posture_gains(self) -> None:
-        """The posture law's local stability (:class:`PostureGains`): k_ρ > 0, k_β < 0,
-        k_α > k_ρ; checked in every profile, so that turning the approach on never runs an
-        unstable law."""
-        positive(self, "pose_gain_rho")
-        if not self.pose_gain_beta < 0:
-            raise ParamError(
-                f"parameter 'pose_gain_beta': expected < 0 (k_β), got {self.pose_gain_beta!r}"
-            )
+        """The posture law's local stability (:class:`PostureGains`): k_ρ > 0, k_β < 0 (their
+        ranges), k_α > k_ρ; checked in every profile, so that turning the approach on never
+        runs an unstable law."""
         if not self.pose_gain_alpha > self.pose_gain_rho:
             raise ParamError(
                 f"parameter 'pose_gain_alpha': expected > pose_gain_rho = "

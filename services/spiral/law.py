@@ -9,10 +9,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 
-from common.params import ParamError, positive
+from common.params import NonNegative, OneOf, Positive, Range
 from common.robot import Robot
 from common.topics import MODE_IBVS
 
@@ -26,24 +27,17 @@ PARAMS_FILE = Path(__file__).with_name("params.toml")
 class SpiralParams:
     """See ``params.toml``."""
 
-    alpha_star_deg: float
-    d_star_m: float
-    v_mps: float
-    lambda_s: float
-    lambda_head: float
-    head_depth_m: float
-    side: str
-    head_depth: str
+    alpha_star_deg: Annotated[float, Range(ge=-180, le=180)]
+    d_star_m: Positive
+    v_mps: Positive
+    lambda_s: Positive
+    lambda_head: NonNegative
+    head_depth_m: Positive
+    side: Annotated[str, OneOf(SIDES)]
+    head_depth: Annotated[str, OneOf(HEAD_DEPTHS)]
     limit_omega: bool
     hold_stale_features: bool
     wrap_error: bool
-
-    def check(self) -> None:
-        positive(self, "d_star_m", "lambda_s", "head_depth_m")
-        if self.side not in SIDES:
-            raise ParamError(f"parameter 'side': expected one of {', '.join(SIDES)}")
-        if self.head_depth not in HEAD_DEPTHS:
-            raise ParamError(f"parameter 'head_depth': expected one of {', '.join(HEAD_DEPTHS)}")
 
 
 @dataclass(frozen=True)

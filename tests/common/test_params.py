@@ -3,6 +3,7 @@ defined once, there); overrides and profiles are checked and errors name what wa
 
 import dataclasses
 import tomllib
+import typing
 
 import pytest
 
@@ -13,10 +14,16 @@ from services.detector.detection import PARAMS_FILE as DETECTOR_FILE
 from services.detector.detection import DetectorParams
 from services.ibvs.law import PARAMS_FILE as IBVS_FILE
 from services.ibvs.law import IbvsParams
+from services.laser_processing.processing import PARAMS_FILE as LASER_FILE
+from services.laser_processing.processing import LaserParams
 from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
 from services.mixer.criteria import MixerParams
 from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
 from services.spiral.law import SpiralParams
+from sim_bridge.params import PARAMS_FILE as SIM_FILE
+from sim_bridge.params import SimParams
+from sim_bridge.rooms import PARAMS_FILE as ROOMS_FILE
+from sim_bridge.rooms import RoomParams
 
 SHIPPED = [
     (Robot, ROBOT_FILE),
@@ -24,6 +31,12 @@ SHIPPED = [
     (IbvsParams, IBVS_FILE),
     (MixerParams, MIXER_FILE),
     (SpiralParams, SPIRAL_FILE),
+]
+EVERY_CLASS = [
+    *SHIPPED,
+    (LaserParams, LASER_FILE),
+    (SimParams, SIM_FILE),
+    (RoomParams, ROOMS_FILE),
 ]
 
 
@@ -91,3 +104,52 @@ def test_robot_description() -> None:
     robot = load_robot()
     assert robot.laser_angle_increment_rad == pytest.approx(2 * 1.9198 / 665)
     assert robot.camera_matrix[0, 2] == robot.camera_cx_px
+
+
+def test_every_parameter_declares_what_values_make_sense() -> None:
+    """Each number a Range (a list's items too), each string a OneOf; only switches (bool) and
+    joint names declare nothing."""
+    undeclared = []
+    for cls, _ in EVERY_CLASS:
+        hints = typing.get_type_hints(cls, include_extras=True)
+        for name, rule in params.rules(cls).items():
+            tp = hints[name]
+            if typing.get_origin(tp) is list:
+                (tp,) = typing.get_args(tp)  # the items'
+                rule = next(iter(params.rules_of_type(tp)), None)
+            base = typing.get_args(tp)[0] if typing.get_origin(tp) is typing.Annotated else tp
+            if base is bool or name.endswith("_joint"):
+                continue
+            expected = params.OneOf if base is str else params.Range
+            if not isinstance(rule, expected):
+                undeclared.append(f"{cls.__name__}.{name}")
+    assert undeclared == []
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("fixed_enter_m=-5", "parameter 'fixed_enter_m': expected > 0, got -5.0"),
+        ("on_spiral_tol_deg=400", "parameter 'on_spiral_tol_deg': expected >= 0 and <= 180"),
+        ("criterion=fast", "parameter 'criterion': expected one of fixed, prediction"),
+        ("arrive_px=nan", "parameter 'arrive_px': expected > 0, got nan"),
+    ],
+)
+def test_a_value_out_of_range_is_refused_naming_it_and_its_source(override, message) -> None:
+    with pytest.raises(ParamError) as error:
+        params.load(MixerParams, MIXER_FILE, [override])
+    assert str(error.value).startswith("--set: ")
+    assert message in str(error.value)
+
+
+def test_a_value_out_of_range_in_a_file_names_the_file(tmp_path) -> None:
+    bad = tmp_path / "params.toml"
+    bad.write_text(MIXER_FILE.read_text().replace("fixed_enter_m = 0.8", "fixed_enter_m = -5"))
+    with pytest.raises(ParamError, match=f"{bad}: parameter 'fixed_enter_m': expected > 0"):
+        params.load(MixerParams, bad)
+
+
+@pytest.mark.parametrize("profile", params.PROFILES)
+def test_every_shipped_file_and_profile_is_in_range(profile) -> None:
+    for cls, path in EVERY_CLASS:
+        params.load(cls, path, profile=profile)

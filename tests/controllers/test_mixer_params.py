@@ -2,7 +2,6 @@
 (issue 18), in every profile."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -54,7 +53,8 @@ def closed_loop_jacobian(gains: PostureGains) -> np.ndarray:
 
 
 def test_the_conditions_checked_are_the_laws_stability() -> None:
-    """Random gains: the linearised closed loop is stable exactly when check() accepts them
+    """Random gains: the linearised closed loop is stable exactly when the gains' ranges and
+    check() accept them
     (k_ρ > 0, k_β < 0, k_α > k_ρ: Siegwart & Nourbakhsh §3.6.2.4, with β = heading - α)."""
     rng = np.random.default_rng(3)
     base = params.load(MixerParams, PARAMS_FILE)
@@ -64,8 +64,10 @@ def test_the_conditions_checked_are_the_laws_stability() -> None:
         stable = bool(np.all(eigen.real < -1e-6))
         if min(abs(rho), abs(beta), abs(alpha - rho)) < 1e-2:
             continue  # on a boundary: marginal, to the finite differences' precision
-        gains = replace(base, pose_gain_rho=rho, pose_gain_alpha=alpha, pose_gain_beta=beta)
-        try:
+        try:  # each gain's range, then check()'s k_α > k_ρ
+            gains = params.replace(
+                base, pose_gain_rho=rho, pose_gain_alpha=alpha, pose_gain_beta=beta
+            )
             gains.check()
             accepted = True
         except ParamError:
