@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import setproctitle
 import zenoh
 
 from common import params as params_mod
@@ -651,6 +652,12 @@ def stop_with_parent(stop: threading.Event, parent: int = PARENT_AT_START) -> No
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def name_process(name: str, flags: Sequence[str]) -> None:
+    """Title the process ``reactive-nav-NAME FLAGS...`` (what ``ps`` and ``top`` show, so
+    ``ps aux | grep reactive-nav`` finds every service, whoever started it)."""
+    setproctitle.setproctitle(" ".join([f"reactive-nav-{name}", *flags]))
+
+
 def configure_logging(level: str, name: str) -> None:
     logging.basicConfig(
         level=level.upper(),
@@ -687,7 +694,9 @@ def run_service(service: Service, argv: Iterable[str] | None = None) -> int:
     """Parse the flags, load the parameters, open the session, wire the service, spin until
     SIGINT or SIGTERM. A bad flag, parameter or input file exits with status 2 and a message
     naming it."""
-    args = service.parser().parse_args(None if argv is None else list(argv))
+    flags = list(sys.argv[1:] if argv is None else argv)
+    args = service.parser().parse_args(flags)
+    name_process(service.name, flags)
     configure_logging(args.log_level, service.name)
     stop = install_stop_handlers()
     if args.exit_with_parent is not None:

@@ -43,11 +43,13 @@ _NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
 
 @dataclass(frozen=True)
 class Topic:
-    """One key: ``suffix`` under the namespace, its type and the decode constraints."""
+    """One key: ``suffix`` under the namespace, its type, its nominal rate (the design's, as
+    ``reactive-nav topics`` prints it) and the decode constraints."""
 
     name: str
     suffix: str
     type: type[Message]
+    rate: str
     constraints: dict[str, Any] = field(default_factory=dict)
 
     def key(self, namespace: str) -> str:
@@ -63,38 +65,59 @@ def _topics(*topics: Topic) -> dict[str, Topic]:
 
 TOPICS: dict[str, Topic] = _topics(
     # sim
-    Topic("scan", "scan_raw", LaserScan),
-    Topic("image", "xtion/rgb/image_raw", Image, {"encodings": Image.EIGHT_BIT}),
-    # the head camera's depth (32FC1, m), registered to the RGB: default profile only
-    Topic("depth", "xtion/depth_registered/image_raw", Image),
-    Topic("joint_states", "joint_states", JointState),
-    Topic("clock", "clock", Clock),
-    Topic("truth", "sim/truth", SimTruth),
-    Topic("cmd_vel", "mobile_base_controller/cmd_vel", Twist),
-    Topic("head_command", "head_controller/command", JointTrajectory),
+    Topic("scan", "scan_raw", LaserScan, "15 Hz"),
+    Topic("image", "xtion/rgb/image_raw", Image, "30 Hz", {"encodings": Image.EIGHT_BIT}),
+    # the head camera's depth (32FC1, m), registered to the RGB, with sim.depth_camera
+    Topic(
+        "depth",
+        "xtion/depth_registered/image_raw",
+        Image,
+        "15 Hz: each scan, with sim.depth_camera",
+    ),
+    Topic("joint_states", "joint_states", JointState, "100 Hz"),
+    Topic("clock", "clock", Clock, "100 Hz: each tick"),
+    Topic("truth", "sim/truth", SimTruth, "100 Hz"),
+    Topic("cmd_vel", "mobile_base_controller/cmd_vel", Twist, "100 Hz"),
+    Topic("head_command", "head_controller/command", JointTrajectory, "100 Hz"),
     # detector
-    Topic("vf", "ibvs/vf", Float32MultiArray, {"length": 8, "content": "tag_features"}),
-    Topic("tag", "ibvs/tag", TagDetection),
+    Topic(
+        "vf",
+        "ibvs/vf",
+        Float32MultiArray,
+        "30 Hz: each image",
+        {"length": 8, "content": "tag_features"},
+    ),
+    Topic("tag", "ibvs/tag", TagDetection, "30 Hz: each image"),
     # laser_processing
     Topic(
-        "spiral_center", "spiral/center", Float32MultiArray, {"length": 2, "content": "polar_point"}
+        "spiral_center",
+        "spiral/center",
+        Float32MultiArray,
+        "15 Hz: each scan",
+        {"length": 2, "content": "polar_point"},
     ),
-    Topic("nb_obst", "spiral/nbObst", Int32),
+    Topic("nb_obst", "spiral/nbObst", Int32, "15 Hz: each scan"),
     # the obstacle picture the controllers judge by: the laser's ranges, with the depth scan's
     # nearer returns where the default profile fuses them (the laser's alone otherwise)
-    Topic("scan_fused", "scan_fused", LaserScan),
-    Topic("viz_depth", "viz/depth", PointCloud),
-    Topic("viz_obstacle", "viz/obstacle", PointCloud),
-    Topic("viz_oc", "viz/oc", Marker),
-    Topic("viz_ob", "viz/ob", Marker),
-    Topic("viz_op", "viz/op", Marker),
-    Topic("viz_os", "viz/os", Marker),
+    Topic("scan_fused", "scan_fused", LaserScan, "15 Hz: each scan"),
+    Topic("viz_depth", "viz/depth", PointCloud, "15 Hz: each scan, with depth fusion"),
+    Topic("viz_obstacle", "viz/obstacle", PointCloud, "15 Hz: each scan"),
+    Topic("viz_oc", "viz/oc", Marker, "15 Hz: each scan"),
+    Topic("viz_ob", "viz/ob", Marker, "15 Hz: each scan"),
+    Topic("viz_op", "viz/op", Marker, "15 Hz: each scan"),
+    Topic("viz_os", "viz/os", Marker, "15 Hz: each scan"),
     # controllers
-    Topic("spiral_cmd", "spiral/cmd", Float32MultiArray, {"length": 3, "finite": True}),
+    Topic(
+        "spiral_cmd",
+        "spiral/cmd",
+        Float32MultiArray,
+        "15 Hz: each scan",
+        {"length": 3, "finite": True},
+    ),
     # IBVS sends NaN when it has no valid features: the mixer must not act on it.
-    Topic("ibvs_cmd", "ibvs/cmd", Float32MultiArray, {"length": 3}),
-    Topic("mix_mode", "mix/mode", Int32),
-    Topic("mix_status", "mix/status", MixStatus),
+    Topic("ibvs_cmd", "ibvs/cmd", Float32MultiArray, "30 Hz: each image", {"length": 3}),
+    Topic("mix_mode", "mix/mode", Int32, "100 Hz"),
+    Topic("mix_status", "mix/status", MixStatus, "100 Hz"),
 )
 
 

@@ -35,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "list": ("deploy.inspect", "list live services and their keys"),
     "echo": ("deploy.inspect", "print the decoded messages of a key"),
     "hz": ("deploy.inspect", "print the rate of a key"),
+    "topics": ("deploy.inspect", "list every key with its message type and rate"),
+    "pub": ("deploy.inspect", "publish a message on a key, once or at a rate"),
 }
 
 

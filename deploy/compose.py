@@ -30,6 +30,7 @@ from common.node import (
     Node,
     configure_logging,
     install_stop_handlers,
+    name_process,
     stop_with_parent,
     zenoh_config,
 )
@@ -56,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--spec", type=Path, required=True)
     parser.add_argument("--log-level", default="INFO")
     args = parser.parse_args(argv)
+    name_process("composed", sys.argv[1:] if argv is None else list(argv))
     configure_logging(args.log_level, "composed")
     services = json.loads(args.spec.read_text())["services"]
     parsed, loaded = {}, {}

@@ -1,6 +1,7 @@
-"""``reactive-nav list | echo KEY | hz KEY``: look at a running pipeline, from this machine or
-from another one on the network, in the manner of ``ros2 node list``, ``ros2 topic echo`` and
-``ros2 topic hz``.
+"""``reactive-nav list | topics | echo KEY | hz KEY | pub KEY VALUE``: look at a running
+pipeline, and poke it, from this machine or from another one on the network, in the manner of
+``ros2 node list``, ``ros2 topic list -t``, ``ros2 topic echo``, ``ros2 topic hz`` and
+``ros2 topic pub``.
 
 - ``list``: the live services of a namespace (their liveliness tokens, ``NS/alive/*``) and what
   each one's info queryable (``NS/node/NAME/info``) says: pid, host, clock mode, profile, the
@@ -12,6 +13,15 @@ from another one on the network, in the manner of ``ros2 node list``, ``ros2 top
   map exactly as sent, undecoded.
 - ``hz KEY``: the key's message rate and the spread of its period over a sliding window, from
   arrival times taken in the subscriber callback; every sample counts, valid or not.
+- ``topics``: every key of the design with its message type and nominal rate (no network).
+- ``pub KEY VALUE``: publish a message of the key's type, VALUE a JSON object of its fields
+  (``'{"linear": {"x": 0.2}}'``; the fields left out keep their defaults, the header is
+  stamped with the latest ``NS/clock`` when one comes within a second), ``--rate HZ`` times a
+  second until Ctrl-C or ``--count N``. The message is validated as a subscriber would.
+
+``echo`` and ``hz`` take a Zenoh key expression with wildcards too (``'viz/*'``, ``'**'``):
+relative to the namespace unless it starts with it; each sample is decoded by the topic its key
+ends in, and ``hz`` reports each key apart.
 
 Every command takes the connection flags of the services (``--connect``, ``--mode``, ``--config``
 ...), but joins as a *client* by default, unlike a service: a tool should not become a peer
@@ -23,6 +33,7 @@ laptop, ``--connect tcp/ROBOT:7447``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
@@ -40,7 +51,7 @@ import msgpack
 import numpy as np
 import zenoh
 
-from common.messages import MessageError
+from common.messages import NS_PER_S, MessageError
 from common.node import add_connection_args, configure_logging, query_infos, zenoh_config
 from common.topics import (
     DEFAULT_NAMESPACE,
@@ -61,6 +72,8 @@ SUMMARY_OVER = 16  # arrays with more values than this are summarised unless --f
 PREVIEW_VALUES = 5  # values a summarised array shows
 HZ_PRINT_PERIOD_S = 1.0
 HZ_DEFAULT_WINDOW = 10_000  # messages, as ros2 topic hz
+PUB_DEFAULT_RATE_HZ = 1.0  # as ros2 topic pub
+CLOCK_WAIT_S = 1.0  # pub: how long to wait for a sim clock to stamp with
 EXIT_USAGE = 2
 KEY_HELP = (
     "a topic's short name (scan), its key under the namespace (scan_raw) "
@@ -81,8 +94,24 @@ def build_parser(command: str) -> argparse.ArgumentParser:
     parser.add_argument("--log-level", default="WARNING")
     if command == "list":
         parser.add_argument("--json", action="store_true", help="print one JSON object")
-    else:
-        parser.add_argument("key", metavar="KEY", help=KEY_HELP)
+    elif command != "topics":
+        wildcards = "" if command == "pub" else "; or a key expression with * or **"
+        parser.add_argument("key", metavar="KEY", help=KEY_HELP + wildcards)
+    if command == "pub":
+        parser.add_argument(
+            "value",
+            metavar="VALUE",
+            help='the message\'s fields as JSON: \'{"linear": {"x": 0.2}}\'',
+        )
+        parser.add_argument(
+            "--rate",
+            type=_positive_float,
+            default=PUB_DEFAULT_RATE_HZ,
+            metavar="HZ",
+            help=f"messages a second (default {PUB_DEFAULT_RATE_HZ:g}, as ros2 topic pub)",
+        )
+        parser.add_argument("--count", type=_positive_int, metavar="N", help="exit after N")
+        parser.add_argument("--once", dest="count", action="store_const", const=1)
     if command == "echo":
         parser.add_argument("--count", type=_positive_int, metavar="N", help="exit after N")
         parser.add_argument(
@@ -106,6 +135,13 @@ def build_parser(command: str) -> argparse.ArgumentParser:
     add_connection_args(parser)
     parser.set_defaults(mode=DEFAULT_MODE)
     return parser
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -147,6 +183,28 @@ def resolve_key(spec: str, namespace: str) -> tuple[str, Topic]:
     raise KeyError(unknown_key_message(spec, namespace))
 
 
+def is_wildcard(spec: str) -> bool:
+    return "*" in spec
+
+
+def resolve_expression(spec: str, namespace: str) -> str:
+    """A key expression with wildcards, under ``namespace`` unless it already starts with it
+    (or with a wildcard)."""
+    expr = spec.lstrip("/")
+    if expr.startswith(("*", namespace + "/")):
+        return expr
+    return f"{namespace}/{expr}"
+
+
+def topic_of_key(key: str) -> Topic | None:
+    """The topic a concrete key belongs to, whatever its namespace: the longest suffix that
+    matches (None for a key of no topic, a liveliness token say)."""
+    for topic in sorted(TOPICS.values(), key=lambda t: -len(t.suffix)):
+        if key == topic.suffix or key.endswith("/" + topic.suffix):
+            return topic
+    return None
+
+
 def _is_namespace(text: str) -> bool:
     try:
         check_namespace(text)
@@ -155,9 +213,14 @@ def _is_namespace(text: str) -> bool:
     return True
 
 
+def topics_table(namespace: str) -> str:
+    """Every key of the design: its short name, key, message type and nominal rate."""
+    rows = [(t.name, t.key(namespace), t.type.__name__, t.rate) for t in TOPICS.values()]
+    return table(("NAME", "KEY", "TYPE", "RATE"), rows)
+
+
 def unknown_key_message(spec: str, namespace: str) -> str:
-    rows = [(t.name, t.key(namespace), t.type.__name__) for t in TOPICS.values()]
-    known = table(("NAME", "KEY", "TYPE"), rows).replace("\n", "\n  ")
+    known = topics_table(namespace).replace("\n", "\n  ")
     return f"unknown key {spec!r}; the known topics are:\n  {known}"
 
 
@@ -386,21 +449,30 @@ def format_raw(payload: bytes, full: bool) -> list[str]:
     return format_fields(data, full) if isinstance(data, dict) else [format_value(data, full)]
 
 
-def run_echo(session: zenoh.Session, args: argparse.Namespace, key: str, topic: Topic) -> int:
+def run_echo(
+    session: zenoh.Session, args: argparse.Namespace, key: str, topic: Topic | None
+) -> int:
     """Print each payload of ``key`` as it comes (decoded on this thread, not Zenoh's), until
-    ``--count`` valid messages or Ctrl-C."""
-    payloads: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-    subscriber = session.declare_subscriber(key, lambda s: payloads.put(s.payload.to_bytes()))
-    log.info("echoing %s (%s)", key, topic.type.__name__)
+    ``--count`` valid messages or Ctrl-C. ``topic`` None: ``key`` is a key expression with
+    wildcards, each sample decoded by its own key's topic under a ``# KEY`` line."""
+    payloads: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    subscriber = session.declare_subscriber(
+        key, lambda s: payloads.put((str(s.key_expr), s.payload.to_bytes()))
+    )
+    log.info("echoing %s (%s)", key, topic.type.__name__ if topic else "by key")
     shown = 0
     try:
         while args.count is None or shown < args.count:
             try:
-                payload = payloads.get(timeout=POLL_S)
+                sample_key, payload = payloads.get(timeout=POLL_S)
             except queue.Empty:
                 continue
-            valid, text = render(payload, key, topic, args.raw, args.full)
-            print(text, flush=True)
+            sample_topic = topic or topic_of_key(sample_key)
+            if sample_topic is None:
+                print(f"# {sample_key}: no topic's key ({len(payload)} bytes)", flush=True)
+                continue
+            valid, text = render(payload, sample_key, sample_topic, args.raw, args.full)
+            print(text if topic else f"# {sample_key}\n{text}", flush=True)
             shown += valid
     except KeyboardInterrupt:
         pass
@@ -509,52 +581,162 @@ def format_summary(key: str, arrivals: Arrivals, duration_s: float) -> str:
     )
 
 
-def run_hz(session: zenoh.Session, args: argparse.Namespace, key: str, _topic: Topic) -> int:
+def run_hz(session: zenoh.Session, args: argparse.Namespace, key: str, topic: Topic | None) -> int:
     """Print the rate about once a second; with ``--duration``, stop then and summarise.
-    Counts every sample of the key, valid or not: the rate of what travels."""
-    arrivals = Arrivals(args.window)
-    subscriber = session.declare_subscriber(key, lambda _s: arrivals.add(time.monotonic()))
+    Counts every sample of the key, valid or not: the rate of what travels. ``topic`` None:
+    ``key`` is a key expression, and each key it matches is reported apart."""
+    arrivals: dict[str, Arrivals] = {}
+    lock = threading.Lock()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        now = time.monotonic()
+        with lock:
+            per_key = arrivals.setdefault(str(sample.key_expr), Arrivals(args.window))
+        per_key.add(now)
+
+    subscriber = session.declare_subscriber(key, on_sample)
     start = time.monotonic()
     deadline = math.inf if args.duration is None else start + args.duration
-    seen = 0
+    seen: dict[str, int] = {}
     try:
         while (now := time.monotonic()) < deadline:
             time.sleep(max(0.0, min(HZ_PRINT_PERIOD_S, deadline - now)))
             if time.monotonic() >= deadline:
                 break
-            seen = _print_rate(arrivals, seen)
+            with lock:
+                keys = sorted(arrivals.items())
+            if not keys:
+                print("no new messages", flush=True)
+            for sample_key, per_key in keys:
+                prefix = "" if topic else f"{sample_key}: "
+                seen[sample_key] = _print_rate(per_key, seen.get(sample_key, 0), prefix)
     except KeyboardInterrupt:
         pass
     finally:
         subscriber.undeclare()
-    print(format_summary(key, arrivals, time.monotonic() - start), flush=True)
-    return 0 if arrivals.count else 1
+    elapsed = time.monotonic() - start
+    with lock:
+        keys = sorted(arrivals.items())
+    for sample_key, per_key in keys or [(key, Arrivals(args.window))]:
+        print(format_summary(sample_key, per_key, elapsed), flush=True)
+    return 0 if any(a.count for _, a in keys) else 1
 
 
-def _print_rate(arrivals: Arrivals, seen: int) -> int:
+def _print_rate(arrivals: Arrivals, seen: int, prefix: str = "") -> int:
     """Print the window's statistics, or that nothing new came; the count printed for."""
     count = arrivals.count
     stats = arrivals.windowed()
     if count == seen or stats is None:
-        print("no new messages", flush=True)
+        print(f"{prefix}no new messages", flush=True)
     else:
-        print(format_rate(stats), flush=True)
+        print(prefix + format_rate(stats), flush=True)
     return count
+
+
+# --- pub --------------------------------------------------------------------------------------
+
+
+def message_fields(text: str, topic: Topic) -> dict[str, Any]:
+    """The payload map of a message of ``topic``: its type's defaults with the JSON object
+    ``text``'s fields laid over them; ValueError names an unknown field."""
+    try:
+        given = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"VALUE: not a JSON object ({exc})") from None
+    if not isinstance(given, dict):
+        raise ValueError(f"VALUE: expected a JSON object of fields, got {text!r}")
+    return _laid_over(topic.type().to_dict(), given, topic.type.__name__)
+
+
+def _laid_over(defaults: dict[str, Any], given: dict[str, Any], where: str) -> dict[str, Any]:
+    out = dict(defaults)
+    for name, value in given.items():
+        if name not in defaults:
+            known = ", ".join(defaults)
+            raise ValueError(f"VALUE: {where} has no field {name!r} (its fields: {known})")
+        if isinstance(defaults[name], dict) and isinstance(value, dict):
+            value = _laid_over(defaults[name], value, f"{where}.{name}")
+        out[name] = value
+    return out
+
+
+def checked_fields(text: str, topic: Topic) -> dict[str, Any]:
+    """:func:`message_fields`, refused (ValueError) unless the key's decoder takes them."""
+    fields = message_fields(text, topic)
+    try:
+        topic.decode(msgpack.packb(fields, use_bin_type=True))
+    except MessageError as exc:
+        raise ValueError(f"VALUE: not a valid {topic.type.__name__}: {exc}") from None
+    return fields
+
+
+def stamped(fields: dict[str, Any], clock_ns: int | None) -> dict[str, Any]:
+    """``fields`` with its header (if any) stamped at ``clock_ns`` (sim time)."""
+    if "header" not in fields or clock_ns is None:
+        return fields
+    stamp = {"sec": clock_ns // NS_PER_S, "nanosec": clock_ns % NS_PER_S}
+    return {**fields, "header": {**fields["header"], "stamp": stamp}}
+
+
+def run_pub(session: zenoh.Session, args: argparse.Namespace, key: str, topic: Topic) -> int:
+    """Publish VALUE on ``key`` ``--rate`` times a second until ``--count`` or Ctrl-C, each
+    validated by the key's decoder before (:func:`checked_fields`) and stamped with the latest
+    sim clock heard."""
+    fields = args.fields
+    clock_ns: list[int] = []
+    heard = threading.Event()
+
+    def on_clock(sample: zenoh.Sample) -> None:
+        with contextlib.suppress(MessageError):
+            clock_ns[:] = [TOPICS["clock"].decode(sample.payload.to_bytes()).ns]
+            heard.set()
+
+    clock_sub = session.declare_subscriber(TOPICS["clock"].key(args.namespace), on_clock)
+    heard.wait(CLOCK_WAIT_S)
+    publisher = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+    period = 1.0 / args.rate
+    sent, due = 0, time.monotonic()
+    try:
+        while args.count is None or sent < args.count:
+            message = topic.decode(
+                msgpack.packb(stamped(fields, clock_ns[0] if clock_ns else None), use_bin_type=True)
+            )
+            publisher.put(message.encode())
+            sent += 1
+            print(f"publishing #{sent} on {key}", flush=True)
+            due += period
+            time.sleep(max(0.0, due - time.monotonic()))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        publisher.undeclare()
+        clock_sub.undeclare()
+    return 0
 
 
 # --- main -------------------------------------------------------------------------------------
 
-KeyCommand = Callable[[zenoh.Session, argparse.Namespace, str, Topic], int]
-KEY_COMMANDS: dict[str, KeyCommand] = {"echo": run_echo, "hz": run_hz}
+KeyCommand = Callable[[zenoh.Session, argparse.Namespace, str, Topic | None], int]
+KEY_COMMANDS: dict[str, KeyCommand] = {"echo": run_echo, "hz": run_hz, "pub": run_pub}
 
 
 def main(argv: Sequence[str], command: str = "list") -> int:
     parser = build_parser(command)
     args = parser.parse_args(list(argv))
     configure_logging(args.log_level, command)
+    if command == "topics":
+        print(topics_table(args.namespace))
+        return 0
     try:
         check_namespace(args.namespace)
-        key, topic = resolve_key(args.key, args.namespace) if command != "list" else ("", None)
+        if command == "list":
+            key, topic = "", None
+        elif is_wildcard(args.key) and command != "pub":
+            key, topic = resolve_expression(args.key, args.namespace), None
+        else:
+            key, topic = resolve_key(args.key, args.namespace)
+        if command == "pub":
+            args.fields = checked_fields(args.value, topic)
         conf = session_config(args)
     except (KeyError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc.args[0]}", file=sys.stderr)
@@ -569,6 +751,6 @@ def main(argv: Sequence[str], command: str = "list") -> int:
         )
         return EXIT_USAGE
     with session:
-        if topic is None:
+        if command == "list":
             return run_list(session, args)
         return KEY_COMMANDS[command](session, args, key, topic)
