@@ -578,7 +578,13 @@ def _stamp_ns(msg: Any) -> int:
 
 
 def service_parser(name: str, description: str) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=f"reactive-nav service {name}", description=description)
+    """The flags every service takes; ``description`` (its module's docstring) is shown as it
+    is written."""
+    parser = argparse.ArgumentParser(
+        prog=f"reactive-nav service {name}",
+        description=description,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--namespace", "-n", default=DEFAULT_NAMESPACE)
     parser.add_argument("--clock", choices=CLOCK_MODES, default="realtime")
     parser.add_argument("--profile", choices=params_mod.PROFILES, default="default")
@@ -664,7 +670,7 @@ class Service:
     """A service's description: what :func:`run_service` needs to run it, alone or composed."""
 
     name: str
-    description: str
+    description: str  # its module's docstring, whole: what ``--help`` shows
     params_cls: type
     params_file: Path
     build: Callable[[Node, Any, argparse.Namespace], Callable[[threading.Event], None] | None]

@@ -1,11 +1,18 @@
 """``reactive-nav``: one command for every job. Each subcommand lives in its own module and
-takes the rest of the command line, so ``reactive-nav CMD --help`` shows that command's flags."""
+takes the rest of the command line, so ``reactive-nav CMD --help`` shows that command's flags;
+``reactive-nav --version`` prints the version."""
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import sys
+import tomllib
 from collections.abc import Sequence
+from pathlib import Path
+
+DISTRIBUTION = "reactive-nav"
+PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 
 # subcommand -> (module with main(argv) -> int, one line of help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -40,9 +47,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 def usage() -> str:
     width = max(map(len, COMMANDS))
-    lines = ["usage: reactive-nav COMMAND [ARGS...]", "", "commands:"]
+    lines = ["usage: reactive-nav COMMAND [ARGS...] | --version", "", "commands:"]
     lines += [f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items()]
     return "\n".join(lines)
+
+
+def version() -> str:
+    """The installed package's version, else (a checkout that is not installed) pyproject's."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        with PYPROJECT.open("rb") as f:
+            return tomllib.load(f)["project"]["version"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -50,6 +66,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args or args[0] in ("-h", "--help"):
         print(usage())
         return 0 if args else 2
+    if args[0] in ("-V", "--version"):
+        print(f"{DISTRIBUTION} {version()}")
+        return 0
     command, rest = args[0], args[1:]
     if command not in COMMANDS:
         print(f"reactive-nav: unknown command {command!r}\n\n{usage()}", file=sys.stderr)

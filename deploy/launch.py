@@ -7,6 +7,7 @@ parallel pipelines (tests, suites) on one machine never hear each other (SPEC §
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import logging
@@ -20,15 +21,21 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import zenoh
 
+from common.params import ParamError, parse_override
 from deploy.services import CONTROLLERS, SERVICE_MODULES, service
 
 log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 5.0
+# What a launcher stops a service with. Not SIGINT: until a service has put its own handlers in
+# place (it is still importing, say MuJoCo) Python's default SIGINT handler raises
+# KeyboardInterrupt and leaves a traceback in its log; SIGTERM's default then ends the process
+# quietly, and once the handlers are in place either stops it cleanly (common.node).
+STOP_SIGNAL = signal.SIGTERM
 SERVICE_ENTRY = (sys.executable, "-m", "deploy.services")  # then the service's name and flags
 COMPOSE_ENTRY = (sys.executable, "-m", "deploy.compose")
 LINK_FLAGS = {
@@ -117,6 +124,35 @@ def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
     return by_service
 
 
+def setting(overrides: Sequence[str], service_name: str, name: str) -> Any | None:
+    """The value ``--set SERVICE.NAME=VALUE`` gives parameter ``name`` of ``service_name`` (the
+    last one, as the service reads them), or None when none does."""
+    value = None
+    for item in split_overrides(overrides)[service_name]:
+        key, parsed = parse_override(item)
+        if key == name:
+            value = parsed
+    return value
+
+
+def check_parameters(
+    overrides: Sequence[str], profile: str, services: Sequence[str] = tuple(SERVICE_MODULES)
+) -> dict[str, Any]:
+    """Every service's parameters, loaded with the profile and ``--set SERVICE.NAME=VALUE``
+    overrides as the service will load them, so that a bad one is reported before anything
+    starts (ParamError naming the service, the parameter and what was expected; ValueError for
+    a malformed ``--set``). ``run``, ``suite`` and ``up`` all check with this."""
+    by_service = split_overrides(overrides)
+    loaded = {}
+    for name in services:
+        args = argparse.Namespace(overrides=by_service[name], profile=profile)
+        try:
+            loaded[name] = service(name).load_params(args)
+        except ParamError as exc:
+            raise ParamError(f"{name}: {exc}") from None
+    return loaded
+
+
 def takes_target(name: str) -> bool:
     """Whether service ``name`` reads the goal from ``--target SCENARIO``, as its own flags say
     (so the list cannot drift from the services)."""
@@ -170,16 +206,16 @@ class Processes:
         return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
 
     def stop(self, grace_s: float = STOP_GRACE_S) -> None:
-        """SIGINT every process (a clean shutdown), SIGKILL any left after ``grace_s``; no
-        process is left behind, even if this process is interrupted meanwhile (the signals are
-        held off until every process is gone)."""
+        """:data:`STOP_SIGNAL` to every process (a clean shutdown), SIGKILL any left after
+        ``grace_s``; no process is left behind, even if this process is interrupted meanwhile
+        (the signals are held off until every process is gone)."""
         with _signals_held():
             self._stop(grace_s)
 
     def _stop(self, grace_s: float) -> None:
         for proc in self.procs.values():
             if proc.poll() is None:
-                _signal_group(proc, signal.SIGINT)
+                _signal_group(proc, STOP_SIGNAL)
         deadline = time.monotonic() + grace_s
         for proc in self.procs.values():
             try:

@@ -1,6 +1,14 @@
 """``reactive-nav run``: one scenario end to end. A Zenoh router hosted in this process, every
 service as its own process (or all in one with ``--compose``), progress on the terminal, and at
-the end ``metrics.json`` and ``report.png`` (SPEC §7). Exit status 0 iff the robot arrived."""
+the end ``metrics.json``, ``trace.csv`` and ``report.png`` (docs/record.md). Exit status 0 iff
+the robot arrived; 2, with nothing started or written, for a bad scenario, namespace or --set.
+
+The criterion is one setting, the mixer's parameter ``criterion``: ``--criterion X`` sets it, as
+``--set mixer.criterion=X`` does; given both, they must agree; given neither, the mixer's
+default (services/mixer/params.toml) holds. metrics.json records the one the mixer ran with.
+
+In realtime, a sim that falls behind the wall clock (the machine is too slow: every sensor
+rate falls with it) is said once, and metrics.json has the run's real_time_factor."""
 
 from __future__ import annotations
 
@@ -12,6 +20,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,26 +28,31 @@ from typing import Any
 
 import zenoh
 
+from common import params as params_mod
 from common.liveliness import Liveliness
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
-from common.robot import load_robot
+from common.robot import Robot, load_robot
 from common.topics import DEFAULT_NAMESPACE, check_namespace, info_key, liveliness_key
 from deploy.launch import (
     COMPOSE_ENTRY,
     SERVICE_ENTRY,
     Processes,
+    check_parameters,
     endpoint,
     free_port,
     pipeline_flags,
     router_config,
     service_command,
+    setting,
     split_overrides,
 )
 from deploy.record import Recorder, metrics, write_trace
 from deploy.services import SERVICE_MODULES
-from services.mixer.criteria import CRITERIA
-from sim_bridge.scenario import ScenarioError, load_scenario
+from services.mixer.criteria import CRITERIA, MixerParams
+from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
+from sim_bridge.rooms import check_placement
+from sim_bridge.scenario import Scenario, ScenarioError, catalogue, load_scenario
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +60,10 @@ RECORDER = "recorder"
 START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
 STALL_TIMEOUT_S = 30.0  # no sim progress for this long (wall): the run is an error
 PROGRESS_PERIOD_S = 1.0
+# Realtime: the sim's pace (sim s per wall s) over the last PACE_WINDOW_S of wall time; below
+# PACE_WARN_BELOW the run says once that it falls behind.
+PACE_WINDOW_S = 5.0
+PACE_WARN_BELOW = 0.95
 
 
 class StopRequested(Exception):  # noqa: N818 (a request, not an error)
@@ -56,7 +74,7 @@ class StopRequested(Exception):  # noqa: N818 (a request, not an error)
 class RunConfig:
     scenario: str
     out: Path
-    criterion: str = "prediction"
+    criterion: str | None = None  # None: --set mixer.criterion, else the mixer's default
     clock: str = "lockstep"
     profile: str = "default"
     namespace: str = DEFAULT_NAMESPACE
@@ -69,10 +87,44 @@ class RunConfig:
     cancel: threading.Event | None = None  # set from another thread to stop the run
 
 
-def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dict[str, list[str]]:
-    overrides = split_overrides(config.overrides)
-    overrides["mixer"].append(f"criterion={config.criterion}")
-    extra = pipeline_flags(scenario_file, overrides, awaits=(RECORDER,))
+def settings(criterion: str | None, overrides: Sequence[str]) -> list[str]:
+    """A run's ``--set SERVICE.NAME=VALUE`` with ``--criterion`` as ``mixer.criterion``: one
+    setting, said once. ValueError when both are given and differ."""
+    given = setting(overrides, "mixer", "criterion")
+    if criterion is None or given == criterion:
+        return list(overrides)
+    if given is not None:
+        raise ValueError(
+            f"--criterion {criterion} and --set mixer.criterion={given} disagree: give one of them"
+        )
+    return [*overrides, f"mixer.criterion={criterion}"]
+
+
+def checked_settings(
+    criterion: str | None, overrides: Sequence[str], profile: str
+) -> tuple[list[str], str]:
+    """A run's settings (:func:`settings`) and the criterion the mixer will run with, every
+    service's parameters loaded with them first, so that a bad one is refused before anything
+    starts (ValueError; a ParamError names the service and the parameter)."""
+    resolved = settings(criterion, overrides)
+    loaded = check_parameters(resolved, profile)
+    return resolved, loaded["mixer"].criterion
+
+
+def checked_scenario(name_or_file: str, robot: Robot) -> Scenario:
+    """The scenario, loaded and its obstacles' placement checked as the sim will (ScenarioError
+    naming the file and the problem, before anything starts)."""
+    scenario = load_scenario(name_or_file)
+    check_placement(scenario, robot)
+    return scenario
+
+
+def service_commands(
+    config: RunConfig, scenario_file: str, connect: str, overrides: Sequence[str]
+) -> dict[str, list[str]]:
+    """Each service's command line, with the run's settings ``overrides`` (:func:`settings`)."""
+    by_service = split_overrides(overrides)
+    extra = pipeline_flags(scenario_file, by_service, awaits=(RECORDER,))
     return {
         name: service_command(
             name,
@@ -80,7 +132,7 @@ def service_commands(config: RunConfig, scenario_file: str, connect: str) -> dic
             config.namespace,
             config.clock,
             config.profile,
-            overrides[name],
+            by_service[name],
             extra[name],
             parent_pid=os.getpid(),  # they exit with this process, however it ends
         )
@@ -143,13 +195,16 @@ def _raise_interrupted(_signum: int, _frame: Any) -> None:
 
 
 def run_scenario(config: RunConfig) -> dict[str, Any]:
-    """Run one scenario; return its metrics (also written to ``config.out``)."""
-    scenario = load_scenario(config.scenario)
+    """Run one scenario; return its metrics (also written to ``config.out``). A bad scenario,
+    namespace or setting raises ScenarioError or ValueError before anything starts or is
+    written."""
+    robot = load_robot()
+    scenario = checked_scenario(config.scenario, robot)
     check_namespace(config.namespace)
+    overrides, criterion = checked_settings(config.criterion, config.overrides, config.profile)
     config.out.mkdir(parents=True, exist_ok=True)
     connect = endpoint(config.port or free_port())
-    commands = service_commands(config, scenario.source, connect)
-    robot = load_robot()
+    commands = service_commands(config, scenario.source, connect, overrides)
     target = scenario.target
     wake = threading.Event()
     processes = Processes(config.out / "logs")
@@ -169,10 +224,19 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             missing = liveliness.wait_for(
                 SERVICE_MODULES, START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
             )
+            raise_if_exited(processes)
             if missing:
                 raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
             timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
-            outcome = watch(recorder, processes, timeout_s, wake, config.progress, config.cancel)
+            outcome = watch(
+                recorder,
+                processes,
+                timeout_s,
+                wake,
+                config.progress,
+                config.cancel,
+                realtime=config.clock == "realtime",
+            )
             dropped, failed = query_counts(session, config.namespace)
             rss_mb = processes.peak_rss_mb()
         except (KeyboardInterrupt, StopRequested):
@@ -191,7 +255,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     result = metrics(
         recorder.record,
         scenario=scenario.name,
-        criterion=config.criterion,
+        criterion=criterion,
         clock=config.clock,
         profile=config.profile,
         outcome=outcome,
@@ -211,6 +275,48 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     return result
 
 
+class Pace:
+    """The sim's pace, sim seconds per wall second, over a sliding window of wall time: once
+    the window is full, :meth:`update` gives the pace the first time it is below ``warn_below``
+    (then None for good: said once)."""
+
+    def __init__(self, window_s: float = PACE_WINDOW_S, warn_below: float = PACE_WARN_BELOW):
+        self.window_s, self.warn_below = window_s, warn_below
+        self._samples: deque[tuple[float, float]] = deque()  # (wall s, sim s)
+        self._warned = False
+
+    def update(self, wall_s: float, sim_s: float) -> float | None:
+        if self._warned or sim_s <= 0.0:  # the sim's clock has not started yet
+            return None
+        self._samples.append((wall_s, sim_s))
+        while len(self._samples) > 1 and wall_s - self._samples[1][0] >= self.window_s:
+            self._samples.popleft()
+        first_wall, first_sim = self._samples[0]
+        if wall_s - first_wall < self.window_s:
+            return None
+        pace = (sim_s - first_sim) / (wall_s - first_wall)
+        if pace >= self.warn_below:
+            return None
+        self._warned = True
+        return pace
+
+
+def pace_warning(pace: float) -> str:
+    return (
+        f"realtime: the sim falls behind the wall clock ({pace:.2f} sim s per wall s over the "
+        f"last {PACE_WINDOW_S:.0f} s, below {PACE_WARN_BELOW}): this machine is too slow for "
+        "realtime and every sensor rate falls with it; lockstep does not"
+    )
+
+
+def raise_if_exited(processes: Processes) -> None:
+    """RuntimeError naming a service that has exited, with its status and the end of its log."""
+    exited = processes.exited()
+    if exited:
+        name, status = next(iter(exited.items()))
+        raise RuntimeError(f"{name} exited with status {status}:\n{processes.log_tail(name)}")
+
+
 def watch(
     recorder: Recorder,
     processes: Processes,
@@ -218,10 +324,14 @@ def watch(
     wake: threading.Event,
     progress: bool,
     cancel: threading.Event | None = None,
+    *,
+    realtime: bool = False,
 ) -> str:
-    """Wait for an outcome, showing progress; RuntimeError when a service dies or stalls,
-    StopRequested when ``cancel`` is set."""
+    """Wait for an outcome, showing progress (and, in ``realtime``, saying once when the sim
+    falls behind the wall clock); RuntimeError when a service dies or stalls, StopRequested
+    when ``cancel`` is set."""
     last_t, last_progress_wall, last_print = -1.0, time.monotonic(), 0.0
+    pace = Pace()
     while True:
         wake.wait(0.5)
         wake.clear()
@@ -233,12 +343,15 @@ def watch(
         if progress and (outcome or now - last_print >= PROGRESS_PERIOD_S):
             print(progress_line(snapshot), flush=True)
             last_print = now
+        behind = pace.update(now, snapshot["t"]) if realtime else None
+        if behind is not None:
+            if progress:
+                print(pace_warning(behind), flush=True)
+            else:
+                log.warning("%s", pace_warning(behind))
         if outcome is not None:
             return outcome
-        exited = processes.exited()
-        if exited:
-            name, status = next(iter(exited.items()))
-            raise RuntimeError(f"{name} exited with status {status}:\n{processes.log_tail(name)}")
+        raise_if_exited(processes)
         if snapshot["t"] > last_t:
             last_t, last_progress_wall = snapshot["t"], now
         elif now - last_progress_wall > STALL_TIMEOUT_S:
@@ -246,10 +359,34 @@ def watch(
 
 
 def add_run_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--criterion", choices=CRITERIA, default="prediction")
-    parser.add_argument("--clock", choices=CLOCK_MODES, default="lockstep")
-    parser.add_argument("--profile", choices=PROFILES, default="default")
-    parser.add_argument("--namespace", default=DEFAULT_NAMESPACE)
+    """The flags ``run`` shares with its callers: how the pipeline runs, not where."""
+    mixer_default = params_mod.load(MixerParams, MIXER_PARAMS_FILE).criterion
+    parser.add_argument(
+        "--criterion",
+        choices=CRITERIA,
+        default=None,
+        help="the mixer's criterion, i.e. --set mixer.criterion=X (default: that --set if "
+        f"given, else the mixer's default, {mixer_default}); given both, they must agree",
+    )
+    parser.add_argument(
+        "--clock",
+        choices=CLOCK_MODES,
+        default="lockstep",
+        help="lockstep (default): each tick waits for the mixer's commands, runs are "
+        "reproducible; realtime: the sim steps against the wall clock",
+    )
+    parser.add_argument(
+        "--profile",
+        choices=PROFILES,
+        default="default",
+        help="default: the thesis' laws with the remedies a robot needs; thesis: the "
+        "published method exactly (docs/design.md#profiles)",
+    )
+    parser.add_argument(
+        "--namespace",
+        default=DEFAULT_NAMESPACE,
+        help=f"the prefix of every key (default {DEFAULT_NAMESPACE})",
+    )
     parser.add_argument("--port", type=int, help="the router's port (default: a free one)")
     parser.add_argument(
         "--set",
@@ -257,7 +394,8 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="SERVICE.NAME=VALUE",
-        help="a service's parameter (repeatable)",
+        help="a service's parameter, VALUE in TOML (repeatable; every parameter is in its "
+        "service's params.toml); checked before anything starts",
     )
     parser.add_argument(
         "--compose",
@@ -271,15 +409,60 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         help="end each run after S sim seconds if the scenario's timeout_s is "
         "longer (a quick check; the outcome is then timeout)",
     )
-    parser.add_argument("--log-level", default="WARNING")
+    parser.add_argument(
+        "--log-level", default="WARNING", help="this process's log level (default WARNING)"
+    )
+
+
+def catalogue_text() -> str:
+    """What there is to choose from, from the code: the scenes, criteria, clocks, profiles."""
+    return "\n".join(
+        [
+            "scenes (--scenario NAME; or a scenario file, docs/scenarios.md):",
+            *(f"  {name}" for name in catalogue()),
+            f"criteria (--criterion): {', '.join(CRITERIA)}",
+            f"clocks (--clock): {', '.join(CLOCK_MODES)}",
+            f"profiles (--profile): {', '.join(PROFILES)}",
+        ]
+    )
+
+
+def run_parser(command: str = "run") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=f"reactive-nav {command}",
+        description=__doc__,
+        epilog=catalogue_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--scenario",
+        required=True,
+        metavar="NAME|FILE",
+        help="a catalogue scene (below) or a scenario file",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="where metrics.json, trace.csv, report.png and logs/ go (default: out/run/SCENARIO)",
+    )
+    add_run_args(parser)
+    return parser
+
+
+def outcome_line(result: dict[str, Any], out: Path) -> str:
+    """The run's last line: its outcome and where its report is."""
+    return (
+        f"{result['scenario']}: {result['outcome']}"
+        + (f" in {result['time_to_goal_s']} s" if result["time_to_goal_s"] else "")
+        + (f" ({result['error']})" if result["error"] else "")
+        + f"; report: {out / 'report.png'} (metrics.json, trace.csv and logs/ beside it)"
+    )
 
 
 def main(argv: Sequence[str], command: str = "run") -> int:
-    parser = argparse.ArgumentParser(prog=f"reactive-nav {command}", description=__doc__)
-    parser.add_argument("--scenario", required=True, metavar="NAME|FILE")
-    parser.add_argument("--out", type=Path, default=None, help="default: out/run/SCENARIO")
-    add_run_args(parser)
-    args = parser.parse_args(list(argv))
+    args = run_parser(command).parse_args(list(argv))
     configure_logging(args.log_level, "run")
     out = args.out or Path("out") / "run" / Path(args.scenario).stem
     config = RunConfig(
@@ -299,10 +482,5 @@ def main(argv: Sequence[str], command: str = "run") -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
-    print(
-        f"{result['scenario']}: {result['outcome']}"
-        + (f" in {result['time_to_goal_s']} s" if result["time_to_goal_s"] else "")
-        + (f" ({result['error']})" if result["error"] else "")
-        + f"; metrics and report in {out}"
-    )
+    print(outcome_line(result, out))
     return 0 if result["outcome"] == "arrived" else 1

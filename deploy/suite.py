@@ -1,6 +1,10 @@
 """``reactive-nav suite``: every catalogue scene (or every scenario file of a folder) with the
 chosen criteria and profiles, one table row per run, and ``suite.json`` = {"runs": [...]}
-(SPEC §7), rewritten after each run so an interrupted suite keeps what it measured."""
+(SPEC §7), rewritten after each run so an interrupted suite keeps what it measured.
+
+Criteria: ``--criterion`` (``both`` by default); without it, ``--set mixer.criterion=X`` runs X
+alone; given both, they must agree. Every scenario and every run's settings are checked before
+the first run starts: a bad one (a ``--set`` too) exits 2 at once."""
 
 from __future__ import annotations
 
@@ -18,8 +22,10 @@ from typing import Any
 
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
+from common.robot import load_robot
+from deploy.launch import setting
 from deploy.record import OUTCOMES
-from deploy.run import RunConfig, run_scenario
+from deploy.run import RunConfig, checked_scenario, checked_settings, run_scenario
 from services.mixer.criteria import CRITERIA
 from sim_bridge.scenario import ScenarioError, catalogue
 
@@ -40,6 +46,20 @@ COLUMNS = (
 
 def choices(value: str, allowed: Sequence[str]) -> list[str]:
     return list(allowed) if value == "both" else [value]
+
+
+def criteria_of(criterion: str | None, overrides: Sequence[str]) -> list[str]:
+    """The criteria to run: ``--criterion`` (``both``: every one), else the one ``--set
+    mixer.criterion`` gives, else every one. ValueError when ``both`` meets a ``--set`` (a
+    single criterion that disagrees with it is refused with the run's settings)."""
+    given = setting(overrides, "mixer", "criterion")
+    if criterion is None:
+        return [str(given)] if given is not None else list(CRITERIA)
+    if criterion == "both" and given is not None:
+        raise ValueError(
+            f"--criterion both and --set mixer.criterion={given} disagree: give one of them"
+        )
+    return choices(criterion, CRITERIA)
 
 
 def row(result: dict[str, Any]) -> str:
@@ -144,8 +164,9 @@ def run_suite(
     rooms: Path | None = None,
 ) -> list[dict[str, Any]]:
     """Every (scenario, profile, criterion), ``jobs`` at a time, each with its own router,
-    port and namespace; ``suite.json`` is rewritten after each run."""
-    out.mkdir(parents=True, exist_ok=True)
+    port and namespace; ``suite.json`` is rewritten after each run. Every scenario and every
+    run's settings are checked before the first starts (ScenarioError or ValueError naming the
+    bad one; nothing is written)."""
     shortest = shortest_paths(rooms)
     configs = [
         (
@@ -166,6 +187,13 @@ def run_suite(
         for profile in profiles
         for criterion in criteria
     ]
+    robot = load_robot()
+    for scenario in dict.fromkeys(scenario for scenario, _ in configs):
+        checked_scenario(scenario, robot)
+    for profile in profiles:
+        for criterion in criteria:
+            checked_settings(criterion, overrides, profile)
+    out.mkdir(parents=True, exist_ok=True)
     cancel = threading.Event()
     for _, config in configs:
         config.cancel = cancel
@@ -191,7 +219,12 @@ def run_suite(
 
 def main(argv: Sequence[str], command: str = "suite") -> int:
     parser = argparse.ArgumentParser(prog=f"reactive-nav {command}", description=__doc__)
-    parser.add_argument("--criterion", choices=(*CRITERIA, "both"), default="both")
+    parser.add_argument(
+        "--criterion",
+        choices=(*CRITERIA, "both"),
+        default=None,
+        help="the criteria to run (default both; with --set mixer.criterion=X, X alone)",
+    )
     parser.add_argument("--profile", choices=(*PROFILES, "both"), default="default")
     parser.add_argument("--clock", choices=CLOCK_MODES, default="lockstep")
     parser.add_argument(
@@ -218,7 +251,7 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
     try:
         runs = run_suite(
             scenarios_of(args.rooms),
-            choices(args.criterion, CRITERIA),
+            criteria_of(args.criterion, args.overrides),
             choices(args.profile, PROFILES),
             args.clock,
             args.out,

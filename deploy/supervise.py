@@ -35,6 +35,8 @@ from common.topics import DEFAULT_NAMESPACE, check_namespace
 from deploy.launch import (
     LOOPBACK,
     STOP_GRACE_S,
+    STOP_SIGNAL,
+    check_parameters,
     client_config,
     endpoint,
     pipeline_flags,
@@ -42,7 +44,7 @@ from deploy.launch import (
     split_overrides,
 )
 from deploy.router import CONFIG_DIR, ROUTER_CONFIG
-from deploy.services import CONTROLLERS, SERVICE_MODULES, service
+from deploy.services import CONTROLLERS, SERVICE_MODULES
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import ScenarioError, load_scenario, resolve
 
@@ -58,7 +60,7 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 START_SECS = 3  # up this long after a start: RUNNING (a quicker exit is a failed start)
 START_RETRIES = 5  # failed starts in a row before a program is FATAL
-STOP_WAIT_S = int(STOP_GRACE_S)  # after SIGINT, SIGKILL once this has passed
+STOP_WAIT_S = int(STOP_GRACE_S)  # after the stop signal, SIGKILL once this has passed
 PRIORITY = {ROUTER: 100, **dict.fromkeys(CONTROLLERS, 200), "sim": 300}  # lower starts first
 UP_TIMEOUT_S = 90.0  # every program RUNNING and every service alive (loaded 2-core machine)
 DOWN_MARGIN_S = 10.0  # beyond each program's stop wait, for supervisord to exit
@@ -292,7 +294,7 @@ def supervisord_conf(run_dir: RunDir, commands: Mapping[str, Sequence[str]]) -> 
             "autorestart": "true",
             "startsecs": START_SECS,
             "startretries": START_RETRIES,
-            "stopsignal": "INT",
+            "stopsignal": STOP_SIGNAL.name.removeprefix("SIG"),
             "stopwaitsecs": STOP_WAIT_S,
             "stopasgroup": "true",
             "killasgroup": "true",
@@ -397,15 +399,6 @@ def _failure(run_dir: RunDir, name: str, what: str) -> str:
 
 
 # --- the commands -----------------------------------------------------------------------------
-
-
-def check_parameters(deployment: Deployment) -> None:
-    """Load every service's parameters with the profile and overrides, so a bad ``--set`` is
-    reported before anything starts (ValueError naming it)."""
-    by_service = split_overrides(deployment.overrides)
-    for name in deployment.services:
-        args = argparse.Namespace(overrides=by_service[name], profile=deployment.profile)
-        service(name).load_params(args)
 
 
 def up(deployment: Deployment, run_dir: RunDir, timeout_s: float = UP_TIMEOUT_S) -> None:
@@ -516,7 +509,7 @@ def main_up(argv: Sequence[str], command: str) -> int:
             tuple(n for n in SERVICE_MODULES if n in args.services),
             tuple(args.overrides),
         )
-        check_parameters(deployment)
+        check_parameters(deployment.overrides, deployment.profile, deployment.services)
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2

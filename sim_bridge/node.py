@@ -175,7 +175,7 @@ def build(
     return loop
 
 
-SERVICE = Service("sim", __doc__.split("\n")[0], SimParams, PARAMS_FILE, build, add_args)
+SERVICE = Service("sim", __doc__, SimParams, PARAMS_FILE, build, add_args)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -69,9 +69,7 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
     node.trigger(detect, topics=["image"], when=on_image, needs={"image": on_image})
 
 
-SERVICE = Service(
-    "detector", __doc__.split("\n")[0], DetectorParams, PARAMS_FILE, build, add_target_arg
-)
+SERVICE = Service("detector", __doc__, DetectorParams, PARAMS_FILE, build, add_target_arg)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -55,7 +55,7 @@ def build(node: Node, params: IbvsParams, args: argparse.Namespace) -> None:
     )
 
 
-SERVICE = Service("ibvs", __doc__.split("\n")[0], IbvsParams, PARAMS_FILE, build, add_target_arg)
+SERVICE = Service("ibvs", __doc__, IbvsParams, PARAMS_FILE, build, add_target_arg)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -177,7 +177,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     node.trigger(process, topics=["scan"], when=on_scan, needs=needs)
 
 
-SERVICE = Service("laser_processing", __doc__.split("\n")[0], LaserParams, PARAMS_FILE, build)
+SERVICE = Service("laser_processing", __doc__, LaserParams, PARAMS_FILE, build)
 
 
 def main(argv: list[str] | None = None) -> int:

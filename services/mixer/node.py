@@ -261,7 +261,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
     )
 
 
-SERVICE = Service("mixer", __doc__.split("\n")[0], MixerParams, PARAMS_FILE, build, add_args)
+SERVICE = Service("mixer", __doc__, MixerParams, PARAMS_FILE, build, add_args)
 
 
 def main(argv: list[str] | None = None) -> int:

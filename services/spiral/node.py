@@ -82,9 +82,7 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
     )
 
 
-SERVICE = Service(
-    "spiral", __doc__.split("\n")[0], SpiralParams, PARAMS_FILE, build, add_target_arg
-)
+SERVICE = Service("spiral", __doc__, SpiralParams, PARAMS_FILE, build, add_target_arg)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -111,7 +111,7 @@ def test_supervisord_conf_has_a_restarting_program_each_and_a_unix_socket_only(
         section = text.split(f"[program:{name}]\n", 1)[1].split("\n\n", 1)[0]
         settings = dict(line.split("=", 1) for line in section.splitlines())
         assert settings["autorestart"] == "true"
-        assert settings["stopsignal"] == "INT"
+        assert settings["stopsignal"] == "TERM"  # not INT: see deploy.launch.STOP_SIGNAL
         assert settings["startsecs"] == str(supervise.START_SECS)
         assert settings["stopwaitsecs"] == str(supervise.STOP_WAIT_S)
         assert settings["stdout_logfile"] == str(run_dir.program_log(name))
@@ -198,7 +198,7 @@ def test_up_with_a_bad_parameter_starts_nothing(
     run_dir = tmp_path / "run"
     argv = ["--scenario", "empty", "--run-dir", str(run_dir), "--set", "spiral.no_such=1"]
     assert supervise.main(argv, "up") == 2
-    assert "no_such" in capsys.readouterr().err
+    assert "spiral: --set: unknown parameter 'no_such'" in capsys.readouterr().err
     assert not run_dir.exists()
 
 
