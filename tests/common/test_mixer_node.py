@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
@@ -35,6 +36,7 @@ from services.mixer import node as mixer_node
 from sim_bridge.scenario import resolve
 
 WAIT_S = 10.0
+POLL_S = 0.01
 PERIOD_NS = 10_000_000  # the sim's control tick
 INPUT_TIMEOUT_S = 0.5
 ROBOT = load_robot()
@@ -171,6 +173,17 @@ def publish_tick(m: Mixer, stamp_ns: int, topics: tuple[str, ...] = mixer_node.I
             m.publish(topic, msg)
 
 
+def wait_until(condition: Callable[[], bool]) -> bool:
+    """Poll ``condition`` (state another thread changes, with no event to wait on) until
+    WAIT_S."""
+    deadline = time.monotonic() + WAIT_S
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(POLL_S)
+    return True
+
+
 def status_at(stamp_ns: int, controller: Callable[[str], bool]):
     def condition(messages: dict[str, list[Message]]) -> bool:
         return any(
@@ -214,6 +227,10 @@ def test_a_restarted_sim_resets_the_mixer_so_a_dead_stage_is_stale_again(mixer) 
     publish_tick(m, old_ns)
     assert m.heard.until(status_at(old_ns, lambda c: c != "stale"))
     new_ns = NS_PER_S  # past input_timeout_s: what has not come by now is stale
+    # The new episode's clock first, and seen: inputs of another key may overtake it, and
+    # the reset would forget them (a running sim sends its joint states again 10 ms later).
+    publish_tick(m, new_ns, topics=())
+    assert wait_until(lambda: m.node.now_ns == new_ns), "the mixer never saw the new clock"
     publish_tick(m, new_ns, topics=("joint_states", "ibvs_cmd"))
     assert m.heard.until(status_at(new_ns, lambda _c: True))
     after = [s for s in m.heard.messages["mix_status"] if s.header.stamp.ns == new_ns]
