@@ -50,6 +50,17 @@ from services.detector.detection import (
 from services.ibvs.law import PARAMS_FILE as IBVS_FILE
 from services.ibvs.law import IbvsParams, ibvs_command
 from services.laser_processing.bench import bench as bench_laser
+from services.laser_processing.depth import (
+    CameraMount,
+    DepthMemory,
+    LaserGeometry,
+    depth_points,
+    fuse,
+    recall_points,
+    remember,
+    virtual_scan,
+)
+from services.laser_processing.processing import load_params as load_laser_params
 from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
 from services.mixer.criteria import Goal, MixerInputs, MixerParams, MixerState, step
 from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
@@ -60,7 +71,9 @@ from sim_bridge.scenario import catalogue, load_scenario
 from sim_bridge.sim import Simulation
 
 BENCH_SCENE = "armchair"
+DEPTH_SCENE = "table"  # its top in the head camera's view from the start
 CALLS = 1000
+DEPTH_CALLS = 200
 HOP_COUNT = 500
 HOP_PERIOD_S = 0.01  # between rounds of (twist, scan, image): no queueing in the figures
 MATCH_POLL_S = 0.01
@@ -70,6 +83,7 @@ TARGETS = {  # issue 5's targets on this 2-core machine, for the table
     "laser_processing_ms": "<= 0.3 median",
     "laser_worst_case_ms": "< 67 (the scan period) median",
     "laser_seed_ratio": ">= 50",
+    "depth_scan_ms": "<= 2 median (issue 19)",
     "detector_ms": "<= 5 median",
     "scan_to_cmd_ms": "<= 3 p99",
     "image_to_cmd_ms": "<= 10 p99",
@@ -91,6 +105,37 @@ def timed(call: Callable[[], object], n: int = CALLS) -> dict[str, float]:
         "median": round(statistics.median(samples), 4),
         "p99": round(float(np.percentile(samples, 99)), 4),
     }
+
+
+def bench_depth_scan() -> dict[str, float]:
+    """laser processing's depth scan on the sim's depth image of the catalogue ``table`` (its
+    top in view): the returns into the base frame, the memory (carried and thinned), the
+    virtual scan and the fusion with a scan, once per frame as the node does it."""
+    robot = load_robot()
+    laser = load_laser_params()
+    with Simulation(load_scenario(DEPTH_SCENE), robot, load_sim_params(), depth=True) as sim:
+        tick = sim.sample()
+    depth, scan = tick.depth.to_array(), tick.scan
+    mount, geometry = CameraMount.of(robot), LaserGeometry.of(robot)
+    band = (laser.depth_height_margin_m, robot.body_height_m + laser.depth_height_margin_m)
+    wheels = Odometry(0.0, 0.0)
+
+    def frame() -> None:
+        seen = depth_points(depth, 0.0, mount, *band, laser.depth_stride_px)
+        memory = remember(
+            DepthMemory(),
+            seen,
+            0.0,
+            wheels,
+            robot,
+            laser.depth_memory_s,
+            laser.depth_memory_cell_m,
+            laser.depth_memory_max_points,
+        )
+        points = recall_points(memory, 0.0, laser.depth_memory_s)
+        fuse(scan.ranges, virtual_scan(points, geometry, scan.range_max))
+
+    return timed(frame, DEPTH_CALLS)
 
 
 def bench_detector() -> dict[str, dict[str, float]]:
@@ -268,6 +313,16 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
             report=False,
         )
     )
+    depth = run_scenario(
+        RunConfig(
+            BENCH_SCENE,
+            out / "lockstep_depth",
+            namespace=f"bench_ld_{uuid.uuid4().hex[:6]}",
+            overrides=["sim.depth_camera=true"],
+            progress=False,
+            report=False,
+        )
+    )
     composed = run_scenario(
         RunConfig(
             BENCH_SCENE,
@@ -284,6 +339,7 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
         "image_to_cmd_ms": _drop_n(latency["image_to_cmd"]),
         "stage_latency_ms": {k: _drop_n(v) for k, v in latency.items()},
         "lockstep_rtf": lockstep["real_time_factor"],
+        "lockstep_rtf_depth": depth["real_time_factor"],
         "lockstep_rtf_composed": composed["real_time_factor"],
         "same_outcome_composed": (lockstep["outcome"], lockstep["time_to_goal_s"])
         == (composed["outcome"], composed["time_to_goal_s"]),
@@ -291,7 +347,12 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
         "rss_mb_composed": composed["rss_mb"],
         "outcomes": {
             name: (r["outcome"], r["time_to_goal_s"])
-            for name, r in (("realtime", realtime), ("lockstep", lockstep), ("composed", composed))
+            for name, r in (
+                ("realtime", realtime),
+                ("lockstep", lockstep),
+                ("lockstep_depth", depth),
+                ("composed", composed),
+            )
         },
     }
 
@@ -336,6 +397,7 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
     args = parser.parse_args(list(argv))
     figures: dict[str, Any] = {}
     figures.update(bench_laser())
+    figures["depth_scan_ms"] = bench_depth_scan()
     detector = bench_detector()
     figures["detector_ms"] = detector["tracking"]
     figures["detector_full_frame_ms"] = detector["full_frame"]

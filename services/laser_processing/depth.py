@@ -20,6 +20,8 @@ import numpy as np
 from common.odometry import Odometry, base_motion
 from common.robot import Robot
 
+CELL_KEY_BITS = 32  # a cell's x index in the key's high bits, its y in the low ones
+
 
 @dataclass(frozen=True)
 class CameraMount:
@@ -131,14 +133,15 @@ def carry(points: np.ndarray, forward_m: float, turn_rad: float) -> np.ndarray:
 
 
 def thin(points: np.ndarray, seen_s: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """One point per ``cell_m`` square, the newest seen (ties: the first): the memory's bound
-    over space, whatever the camera's rate."""
+    """One point per ``cell_m`` square, the first of each (the memory keeps its points newest
+    first, so the newest), the order kept: the memory's bound over space, whatever the camera's
+    rate. One sort of 1-D cell keys."""
     if len(points) == 0:
         return points, seen_s
     cells = np.floor(points / cell_m).astype(np.int64)
-    newest_first = np.argsort(-seen_s, kind="stable")
-    _, first = np.unique(cells[newest_first], axis=0, return_index=True)
-    keep = np.sort(newest_first[first])
+    keys = (cells[:, 0] << CELL_KEY_BITS) + cells[:, 1]
+    _, first = np.unique(keys, return_index=True)
+    keep = np.sort(first)
     return points[keep], seen_s[keep]
 
 
@@ -162,16 +165,13 @@ def remember(
 ) -> DepthMemory:
     """``memory`` carried to ``odometry``, with ``seen`` (N, 2, the current frame) added at
     ``t_s`` (s), points older than ``memory_s`` forgotten, one per ``cell_m`` kept, and at most
-    ``max_points`` (the newest)."""
+    ``max_points`` (the newest). The points stay newest first (``t_s`` is the latest time)."""
     moved = move_memory(memory, odometry, robot)
-    points = np.concatenate([moved.points, np.asarray(seen, float).reshape(-1, 2)])
-    seen_s = np.concatenate([moved.seen_s, np.full(len(seen), t_s)])
+    points = np.concatenate([np.asarray(seen, float).reshape(-1, 2), moved.points])
+    seen_s = np.concatenate([np.full(len(seen), t_s), moved.seen_s])
     fresh = seen_s > t_s - memory_s
     points, seen_s = thin(points[fresh], seen_s[fresh], cell_m)
-    if len(points) > max_points:
-        newest = np.sort(np.argsort(-seen_s, kind="stable")[:max_points])
-        points, seen_s = points[newest], seen_s[newest]
-    return DepthMemory(points, seen_s, moved.odometry)
+    return DepthMemory(points[:max_points], seen_s[:max_points], moved.odometry)
 
 
 def recall_points(memory: DepthMemory, t_s: float, memory_s: float) -> np.ndarray:
