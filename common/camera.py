@@ -108,7 +108,7 @@ def goal_camera_pose(
     tag_position: np.ndarray, tag_yaw_rad: float, standoff_m: float, camera_z_m: float
 ) -> np.ndarray:
     """The camera pose at the goal: ``standoff_m`` in front of the tag along its normal, level,
-    at the robot's camera height, looking at the printed face (SPEC §6)."""
+    at the robot's camera height, looking at the printed face (docs/scenarios.md)."""
     tx, ty, _ = tag_position
     x = tx + standoff_m * math.cos(tag_yaw_rad)
     y = ty + standoff_m * math.sin(tag_yaw_rad)

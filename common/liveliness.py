@@ -1,4 +1,5 @@
-"""Liveliness (SPEC §8): which services of a namespace hold their token, as they come and go.
+"""Liveliness (docs/design.md#transport): which services of a namespace hold their token, as they
+come and go.
 A SIGKILLed process's token disappears within milliseconds; a hung one's after its lease."""
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Lockstep (SPEC §5.4): a stage computes for tick t once every input due at t has arrived.
+"""Lockstep (docs/design.md#lockstep): a stage computes for tick t once every input due at t has
+arrived.
 
 The sim publishes ``NS/clock`` at every control tick with the tick's time and which sensors it
 sampled (``scan``, ``image``). A stage declares when it fires (``when``: the tick's trigger, say

@@ -1,4 +1,5 @@
-"""Every message type of the system, with its msgpack encoder, decoder and validation (SPEC §2).
+"""Every message type of the system, with its msgpack encoder, decoder and validation
+(docs/design.md#messages).
 
 Payloads are msgpack maps whose field names are the ROS message fields (``header.stamp.sec``,
 ``ranges``, ``linear.x`` ...). Large numeric arrays (``LaserScan.ranges``, ``Image.data``,
@@ -672,7 +673,8 @@ class TagDetection(Message):
 
 @dataclass(slots=True)
 class MixStatus(Message):
-    """The mixer's state each tick (SPEC §3.4): which state and controller drive the robot,
+    """The mixer's state each tick (docs/design.md#mixer-states): which state and controller drive
+    the robot,
     whether it arrived or lost the target, and the sensor stamps its command came from."""
 
     header: Header = field(default_factory=Header)
@@ -768,7 +770,8 @@ class SimTruth(Message):
 
 @dataclass(slots=True)
 class Clock(Message):
-    """rosgraph_msgs/Clock, plus what lockstep needs (SPEC §5.4): the tick's index and period,
+    """rosgraph_msgs/Clock, plus what lockstep needs (docs/design.md#lockstep): the tick's index
+    and period,
     and which sensors were sampled at this tick, so each service knows what to wait for."""
 
     clock: Time = field(default_factory=Time)

@@ -2,7 +2,7 @@
 service as its own OS process connected to it as a client; stopping them all, on any exit.
 
 The router and the clients set their endpoints explicitly and turn multicast scouting off, so
-parallel pipelines (tests, suites) on one machine never hear each other (SPEC §8).
+parallel pipelines (tests, suites) on one machine never hear each other (docs/design.md#transport).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """``reactive-nav suite``: every catalogue scene (or every scenario file of a folder) with the
 chosen criteria and profiles, one table row per run, and ``suite.json`` = {"runs": [...]}
-(SPEC §7), rewritten after each run so an interrupted suite keeps what it measured.
+(docs/record.md), rewritten after each run so an interrupted suite keeps what it measured.
 
 Criteria: ``--criterion`` (``both`` by default); without it, ``--set mixer.criterion=X`` runs X
 alone; given both, they must agree. Every scenario and every run's settings are checked before

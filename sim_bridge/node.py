@@ -1,10 +1,12 @@
-"""sim: the MuJoCo world as a service (SPEC §5). Subscribes NS/mobile_base_controller/cmd_vel and
+"""sim: the MuJoCo world as a service (docs/design.md#simulation). Subscribes
+NS/mobile_base_controller/cmd_vel and
 NS/head_controller/command; publishes NS/clock, NS/scan_raw, NS/xtion/rgb/image_raw (and, with
 ``depth_camera``, NS/xtion/depth_registered/image_raw at each scan), NS/joint_states and
 NS/sim/truth, each stamped with the sim time it was sampled at. A scenario whose obstacles
 overlap the robot's start, the goal pose or the tag is refused (exit 2, both named).
 
-Clock (SPEC §5.4): *realtime* steps one control tick per control period of wall time and applies
+Clock (docs/design.md#clocks): *realtime* steps one control tick per control period of wall time
+and applies
 the latest commands; *lockstep* steps only once the mixer's commands for the current tick have
 arrived, or after ``lockstep_deadline_s`` of wall time (a miss, counted in the truth). Either way
 the clock starts only once every service named by ``--await`` is alive.

@@ -1,12 +1,13 @@
 """The mixer's state machine (thesis §3.2, App. F) as a pure step
 ``(state, inputs) -> (state, output)``, with both criteria and the arrival and target-lost
-decisions of SPEC §3.4. No I/O.
+decisions of docs/design.md#mixer. No I/O.
 
 States (Figs. 14-15): 0 IBVS, approaching; 1 spiral, entering the circle; 2 spiral, on the
 circle until the head lines up with the base; 3 IBVS, leaving the obstacle. States 0 and 3 send
 the IBVS command, 1 and 2 the spiral's.
 
-The default profile adds the remedies of SPEC §3.5, each a parameter the thesis profile turns
+The default profile adds the remedies of docs/design.md#profiles, each a parameter the thesis
+profile turns
 off: act on fresh features only; follow a lost tag with the head from the base's own motion,
 then search for it; leave the spiral when no obstacle is left; enter it by prediction only when
 near; go back to it when an obstacle comes ahead in an IBVS state, but enter it from an IBVS
@@ -247,7 +248,8 @@ def predicted_center(
 ) -> tuple[float, float]:
     """O_s in the robot frame predicted after ``horizon_s`` under (v, ω) (eqs. 15-21):
     P1 = T01⁻¹·P0 with ΔX = (v/ω)·sin(ω t_s), ΔY = -(v/ω)·(cos(ω t_s) - 1) (eq. 21 as corrected
-    in SPEC §3.4). The seed's X row carries +sin θ·ΔY where the inverse has -sin θ·ΔY (a
+    in docs/design.md#distance-prediction). The seed's X row carries +sin θ·ΔY where the inverse
+    has -sin θ·ΔY (a
     second-order slip); this follows eq. 19."""
     theta = omega * horizon_s
     if abs(omega) < 1e-4:

@@ -1,4 +1,5 @@
-"""The last-resort guard (SPEC §3.5), in the manner of Nav2's Collision Monitor stop zone: no
+"""The last-resort guard (docs/design.md#mixer-commands), in the manner of Nav2's Collision Monitor
+stop zone: no
 forward motion that would bring the robot's footprint, plus a margin, onto a point the laser
 sees, within the distance the base needs to stop; and, since the laser sees only ±110° ahead,
 no reversing further than a bounded distance into what it cannot see. Pure, no I/O.

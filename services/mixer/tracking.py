@@ -1,4 +1,5 @@
-"""Where the tag is when the camera no longer sees it (SPEC §3.5's first remedy). Pure, no I/O.
+"""Where the tag is when the camera no longer sees it (the default profile's first remedy,
+docs/design.md#arrival-and-target-lost). Pure, no I/O.
 
 From each detection the tag's centre is placed in the robot frame (each vertical side's
 length gives that side's depth, the two sides the centre and the printed face's normal; the

@@ -1,4 +1,5 @@
-"""IBVS (eq. 8, App. E) on a pinhole model of the head camera with SPEC §4's kinematics."""
+"""IBVS (eq. 8, App. E) on a pinhole model of the head camera with docs/design.md#robot's
+kinematics."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""The default profile's remedies (SPEC §3.5), each alone, on the pure mixer step."""
+"""The default profile's remedies (docs/design.md#profiles), each alone, on the pure mixer step."""
 
 import math
 from dataclasses import replace
