@@ -50,16 +50,7 @@ from services.detector.detection import (
 from services.ibvs.law import PARAMS_FILE as IBVS_FILE
 from services.ibvs.law import IbvsParams, ibvs_command
 from services.laser_processing.bench import bench as bench_laser
-from services.laser_processing.depth import (
-    CameraMount,
-    DepthMemory,
-    LaserGeometry,
-    depth_points,
-    fuse,
-    recall_points,
-    remember,
-    virtual_scan,
-)
+from services.laser_processing.depth import DepthMemory, fold_depth, fused_ranges
 from services.laser_processing.processing import load_params as load_laser_params
 from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
 from services.mixer.criteria import Goal, MixerInputs, MixerParams, MixerState, step
@@ -116,24 +107,11 @@ def bench_depth_scan() -> dict[str, float]:
     with Simulation(load_scenario(DEPTH_SCENE), robot, load_sim_params(), depth=True) as sim:
         tick = sim.sample()
     depth, scan = tick.depth.to_array(), tick.scan
-    mount, geometry = CameraMount.of(robot), LaserGeometry.of(robot)
-    band = (laser.depth_height_margin_m, robot.body_height_m + laser.depth_height_margin_m)
     wheels = Odometry(0.0, 0.0)
 
     def frame() -> None:
-        seen = depth_points(depth, 0.0, mount, *band, laser.depth_stride_px)
-        memory = remember(
-            DepthMemory(),
-            seen,
-            0.0,
-            wheels,
-            robot,
-            laser.depth_memory_s,
-            laser.depth_memory_cell_m,
-            laser.depth_memory_max_points,
-        )
-        points = recall_points(memory, 0.0, laser.depth_memory_s)
-        fuse(scan.ranges, virtual_scan(points, geometry, scan.range_max))
+        _, points = fold_depth(DepthMemory(), depth, 0.0, 0.0, wheels, robot, laser)
+        fused_ranges(scan.ranges, points, robot, scan.range_max)
 
     return timed(frame, DEPTH_CALLS)
 

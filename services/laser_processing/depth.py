@@ -19,6 +19,7 @@ import numpy as np
 
 from common.odometry import Odometry, base_motion
 from common.robot import Robot
+from services.laser_processing.processing import LaserParams
 
 CELL_KEY_BITS = 32  # a cell's x index in the key's high bits, its y in the low ones
 
@@ -177,3 +178,40 @@ def remember(
 def recall_points(memory: DepthMemory, t_s: float, memory_s: float) -> np.ndarray:
     """The remembered points (N, 2) not older than ``memory_s`` at ``t_s``."""
     return memory.points[memory.seen_s > t_s - memory_s]
+
+
+def fold_depth(
+    memory: DepthMemory,
+    depth_m: np.ndarray | None,
+    pan_rad: float,
+    t_s: float,
+    odometry: Odometry | None,
+    robot: Robot,
+    p: LaserParams,
+) -> tuple[DepthMemory, np.ndarray]:
+    """One scan's step of the depth fusion: ``memory`` carried to ``odometry`` with the returns
+    of ``depth_m`` (None: no new image) added at ``t_s``, and the returns (N, 2) in use now."""
+    seen = np.empty((0, 2))
+    if depth_m is not None:
+        band = (p.depth_height_margin_m, robot.body_height_m + p.depth_height_margin_m)
+        seen = depth_points(depth_m, pan_rad, CameraMount.of(robot), *band, p.depth_stride_px)
+    memory = remember(
+        memory,
+        seen,
+        t_s,
+        odometry,
+        robot,
+        p.depth_memory_s,
+        p.depth_memory_cell_m,
+        p.depth_memory_max_points,
+    )
+    return memory, recall_points(memory, t_s, p.depth_memory_s)
+
+
+def fused_ranges(
+    laser_ranges: np.ndarray, points: np.ndarray, robot: Robot, range_max_m: float
+) -> np.ndarray:
+    """The scan's ranges with the depth returns ``points`` fused in (as they are without)."""
+    if len(points) == 0:
+        return laser_ranges
+    return fuse(laser_ranges, virtual_scan(points, LaserGeometry.of(robot), range_max_m))

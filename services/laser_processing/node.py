@@ -27,16 +27,7 @@ from common.messages import (
 from common.node import Node, Service, run_service
 from common.odometry import Odometry
 from common.robot import load_robot
-from services.laser_processing.depth import (
-    CameraMount,
-    DepthMemory,
-    LaserGeometry,
-    depth_points,
-    fuse,
-    recall_points,
-    remember,
-    virtual_scan,
-)
+from services.laser_processing.depth import DepthMemory, fold_depth, fused_ranges
 from services.laser_processing.memory import ObstacleMemory, recall
 from services.laser_processing.processing import PARAMS_FILE, LaserParams, spiral_center
 
@@ -67,11 +58,6 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     viz = {name: node.publisher(f"viz_{name}") for name in ("obstacle", *MARKER_COLOURS)}
     fused_out = node.publisher("scan_fused")
     depth_out = node.publisher("viz_depth") if params.depth_fusion else None
-    mount, laser = CameraMount.of(robot), LaserGeometry.of(robot)
-    depth_band_m = (
-        params.depth_height_margin_m,
-        robot.body_height_m + params.depth_height_margin_m,
-    )
     latest: list[LaserScan] = []
     wheels: list[Odometry] = []
     pan: list[float] = []
@@ -99,33 +85,23 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         """The scan with the depth returns (with memory) fused in: what the rest judges by."""
         if depth_out is None:
             return scan
-        seen = np.empty((0, 2))
-        if depth_image:  # with the pan of the scan's tick (lockstep: both of that tick)
-            image = depth_image.pop().to_array()
-            seen = depth_points(
-                image, pan[0] if pan else 0.0, mount, *depth_band_m, params.depth_stride_px
-            )
-        t = scan.header.stamp.s
-        depth_memory[0] = remember(
+        image = depth_image.pop().to_array() if depth_image else None
+        depth_memory[0], points = fold_depth(
             depth_memory[0],
-            seen,
-            t,
+            image,  # with the pan of the scan's tick (lockstep: both of that tick)
+            pan[0] if pan else 0.0,
+            scan.header.stamp.s,
             wheels[0] if wheels else None,
             robot,
-            params.depth_memory_s,
-            params.depth_memory_cell_m,
-            params.depth_memory_max_points,
+            params,
         )
-        points = recall_points(depth_memory[0], t, params.depth_memory_s)
         depth_out.put(
             PointCloud(
                 Header(scan.header.stamp, FRAME), np.column_stack([points, np.zeros(len(points))])
             )
         )
-        if len(points) == 0:
-            return scan
-        ranges = fuse(scan.ranges, virtual_scan(points, laser, scan.range_max))
-        return dataclasses.replace(scan, ranges=ranges)
+        ranges = fused_ranges(scan.ranges, points, robot, scan.range_max)
+        return scan if ranges is scan.ranges else dataclasses.replace(scan, ranges=ranges)
 
     def process() -> None:
         scan = fused(latest[0])
