@@ -9,6 +9,7 @@ import re
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ import zenoh
 
 from common.messages import Header, LaserScan, Time
 from common.topics import TOPICS
+from deploy.launch import client_config
 from deploy.services import SERVICE_MODULES
 from tests.conftest import running_pipeline
 
@@ -32,7 +34,8 @@ START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded
 COMMAND_TIMEOUT_S = 30.0
 MATCH_TIMEOUT_S = 10.0
 LASER_HZ = 15.0
-LASER_HZ_TOLERANCE = 1.0
+LASER_HZ_TOLERANCE = 1.0  # jitter of one period over hz's 4 s window
+HZ_AGREEMENT = 0.15  # the two windows differ by hz's start-up and exit
 BEAMS = 666
 
 # What each service publishes and (at least) subscribes, by topic name
@@ -140,14 +143,27 @@ def test_echo_shows_an_image_by_its_size(pipeline: Pipeline) -> None:
         assert field in lines
 
 
-def test_hz_reports_the_laser_at_15_hz(pipeline: Pipeline) -> None:
-    hz = run_inspect(pipeline.connect, pipeline.namespace, "hz", "scan_raw", "--duration", "4")
+def test_hz_reports_the_rate_the_laser_arrives_at(pipeline: Pipeline) -> None:
+    """``hz``'s rate is the one an independent subscriber measures on the same stream over the
+    same seconds. The sim publishes the laser at 15 Hz of sim time; in realtime on a loaded
+    machine it may fall behind the wall clock, so the truth is the measured arrival rate, never
+    the nominal 15 Hz (which only bounds it from above)."""
+    arrivals: list[float] = []
+    key = TOPICS["scan"].key(pipeline.namespace)
+    with zenoh.open(client_config(pipeline.connect)) as session:
+        subscriber = session.declare_subscriber(key, lambda _: arrivals.append(time.monotonic()))
+        hz = run_inspect(pipeline.connect, pipeline.namespace, "hz", "scan_raw", "--duration", "4")
+        subscriber.undeclare()
     assert hz.returncode == 0, hz.stderr
     lines = hz.stdout.splitlines()
     assert sum(line.startswith("average rate: ") for line in lines) >= 2
     summary = re.search(r"^summary: (\d+) messages .* average rate ([\d.]+) Hz", hz.stdout, re.M)
     assert summary is not None, hz.stdout
-    assert float(summary[2]) == pytest.approx(LASER_HZ, abs=LASER_HZ_TOLERANCE), lines[-1]
+    reported = float(summary[2])
+    assert len(arrivals) > int(summary[1]) >= 2  # the subscriber outlives hz's window
+    measured = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+    assert reported == pytest.approx(measured, rel=HZ_AGREEMENT), lines[-1]
+    assert reported <= LASER_HZ + LASER_HZ_TOLERANCE, lines[-1]
 
 
 def laser_scan(beams: int) -> LaserScan:
