@@ -771,8 +771,8 @@ class SimTruth(Message):
 @dataclass(slots=True)
 class Clock(Message):
     """rosgraph_msgs/Clock, plus what lockstep needs (docs/design.md#lockstep): the tick's index
-    and period,
-    and which sensors were sampled at this tick, so each service knows what to wait for."""
+    and period, which sensors were sampled at this tick, and each sensor chain's declared
+    latency, so each service knows what to wait for and what it may see."""
 
     clock: Time = field(default_factory=Time)
     tick: int = 0
@@ -780,6 +780,8 @@ class Clock(Message):
     scan: bool = False
     image: bool = False
     depth: bool = False  # the head camera's depth was rendered (at scan ticks, when it is)
+    image_latency: int = 0  # lockstep: ticks from an image to the commands computed from it
+    scan_latency: int = 0  # lockstep: ticks from a scan to the commands computed from it
 
     @property
     def ns(self) -> int:
@@ -793,6 +795,8 @@ class Clock(Message):
             "scan": self.scan,
             "image": self.image,
             "depth": self.depth,
+            "image_latency": self.image_latency,
+            "scan_latency": self.scan_latency,
         }
 
     @classmethod
@@ -804,4 +808,6 @@ class Clock(Message):
             r.bool("scan"),
             r.bool("image"),
             r.bool("depth"),
+            r.int("image_latency", minimum=0),
+            r.int("scan_latency", minimum=0),
         )

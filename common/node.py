@@ -46,7 +46,7 @@ import setproctitle
 import zenoh
 
 from common import params as params_mod
-from common.lockstep import Due, TickGate, every_tick
+from common.lockstep import Deliver, Need, Step, TickGate, When, every_tick
 from common.messages import NS_PER_S, Clock, Message, MessageError
 from common.topics import (
     DEFAULT_NAMESPACE,
@@ -265,7 +265,7 @@ class Node:
         self._handlers: dict[str, list[Callable[[Any], None]]] = {}
         self._latest: dict[str, tuple[Message, float]] = {}  # topic -> (message, arrival)
         self._latest_lock = threading.Lock()
-        self._gates: list[tuple[TickGate, _Trigger]] = []
+        self._gate: tuple[TickGate, _Trigger] | None = None  # lockstep: the one computation
         self._topic_triggers: dict[str, list[_Trigger]] = {}  # realtime: after the handlers
         self._timers: list[_Timer] = []
         self._declared: list[Any] = []
@@ -312,24 +312,27 @@ class Node:
         *,
         topics: Sequence[str] = (),
         period_s: float | None = None,
-        when: Due = every_tick,
-        needs: Mapping[str, Due] | None = None,
+        when: When = every_tick,
+        needs: Mapping[str, Need] | None = None,
         fallback: Callable[[], None] | None = None,
         name: str | None = None,
     ) -> None:
         """Run ``fn`` when a stage computes.
 
         Realtime: after the handlers of each message of ``topics``, and every ``period_s`` of
-        wall time. Lockstep: once per tick at which ``when`` is due, after every input of
-        ``needs`` due at that tick has arrived (see :mod:`common.lockstep`).
+        wall time. Lockstep: once per tick at which ``when`` holds, once every input of
+        ``needs`` has arrived as far as the tick needs it, with the handlers having seen no
+        later message of those inputs (see :mod:`common.lockstep`); one such trigger a node.
 
         When ``fn`` raises, the failure is counted under ``name`` (default: ``fn``'s name) and
         ``fallback`` runs in its place for that tick (a safe output; None: publish nothing).
         """
         trigger = _Trigger(name or getattr(fn, "__name__", type(fn).__name__), fn, fallback)
         if self.lockstep:
+            if self._gate is not None:
+                raise ValueError(f"{self.name}: one lockstep trigger a node, not two")
             gate = TickGate(when, needs or {})
-            self._gates.append((gate, trigger))
+            self._gate = (gate, trigger)
             for topic in gate.inputs:
                 self._subscribe_once(topic)
             return
@@ -379,6 +382,14 @@ class Node:
         self._dispatch(topic, msg, arrived_s)
 
     def _dispatch(self, topic: str, msg: Any, arrived_s: float) -> None:
+        """A message has come in: to its handlers now, or (a lockstep input) when the gate
+        lets the pending tick see it."""
+        if self._gate is not None and topic in self._gate[0].inputs:
+            self._take(self._gate[0].arrived(topic, _stamp_ns(msg), (msg, arrived_s)))
+        else:
+            self._handle(topic, msg, arrived_s)
+
+    def _handle(self, topic: str, msg: Any, arrived_s: float) -> None:
         self.received_s = arrived_s
         key = TOPICS[topic].key(self.namespace)
         for handler in self._handlers[topic]:
@@ -394,13 +405,17 @@ class Node:
                 return
         for trigger in self._topic_triggers.get(topic, ()):
             self._run(trigger)
-        if not self._gates or topic == "clock":
+
+    def _take(self, steps: list[Step]) -> None:
+        """Take the lockstep gate's steps in their order (deliveries and firings)."""
+        if self._gate is None:
             return
-        stamp = _stamp_ns(msg)
-        for gate, trigger in self._gates:
-            if topic in gate.inputs:
-                for tick in gate.arrived(topic, stamp):
-                    self._fire(tick, trigger)
+        trigger = self._gate[1]
+        for step in steps:
+            if isinstance(step, Deliver):
+                self._handle(step.topic, *step.message)
+            else:
+                self._fire(step.clock, trigger)
 
     def on_new_episode(self, hook: Callable[[], None]) -> None:
         """Call ``hook()`` on the dispatch thread when a new episode starts (the clock went
@@ -414,9 +429,8 @@ class Node:
         self.now_ns = clock.ns
         if not self.lockstep:
             self.tick_ns = clock.ns
-        for gate, trigger in self._gates:
-            for tick in gate.clock(clock):
-                self._fire(tick, trigger)
+        if self._gate is not None:
+            self._take(self._gate[0].clock(clock))
 
     def _new_episode(self, clock: Clock) -> None:
         log.warning(
@@ -427,8 +441,8 @@ class Node:
         )
         self.episode += 1
         self.now_ns = self.tick_ns = 0
-        for gate, _ in self._gates:
-            gate.reset()
+        if self._gate is not None:
+            self._gate[0].reset()
         for hook in self._episode_hooks:
             self._run(_Trigger(getattr(hook, "__name__", type(hook).__name__), hook))
 
@@ -472,8 +486,8 @@ class Node:
         }
 
     def waiting_for(self) -> list[str]:
-        """The keys of the inputs the lockstep gates' oldest pending ticks wait for."""
-        topics = {topic for gate, _ in self._gates for topic in gate.missing()}
+        """The keys of the inputs the lockstep gate's oldest pending tick waits for."""
+        topics = self._gate[0].missing() if self._gate is not None else []
         return sorted(TOPICS[t].key(self.namespace) for t in topics)
 
     def busy_s(self) -> float:

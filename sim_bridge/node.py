@@ -31,6 +31,7 @@ from common.messages import JointTrajectory, Twist
 from common.node import Node, Service, query_infos, run_service
 from common.robot import load_robot
 from sim_bridge.params import PARAMS_FILE, SimParams
+from sim_bridge.render import RenderWorker
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import load_scenario
 from sim_bridge.sim import Simulation, Tick
@@ -80,7 +81,9 @@ def build(
     scenario = load_scenario(args.scenario)
     robot = load_robot()
     check_placement(scenario, robot)
-    sim = Simulation(scenario, robot, params, depth=params.depth_camera)
+    sim = Simulation(
+        scenario, robot, params, depth=params.depth_camera, defer_render=params.render_worker
+    )
     commands = Commands()
     out = {
         "clock": node.publisher("clock"),
@@ -92,6 +95,18 @@ def build(
     }
     if params.depth_camera:
         out["depth"] = node.publisher("depth", drop_when_congested=not node.lockstep)
+    worker = (
+        RenderWorker(
+            sim.model,
+            robot,
+            lambda kind, image: out[kind].put(image),
+            depth=params.depth_camera,
+            slots=params.render_slots,
+            drop_when_busy=not node.lockstep,
+        )
+        if params.render_worker
+        else None
+    )
 
     def on_cmd_vel(msg: Twist) -> None:
         sim.set_cmd_vel(msg.linear.x, msg.angular.z)
@@ -116,6 +131,8 @@ def build(
             out["image"].put(tick.image)
         if tick.depth is not None:
             out["depth"].put(tick.depth)
+        if tick.frame is not None and worker is not None:
+            worker.capture(sim.data, tick.frame)
         out["joint_states"].put(tick.joint_states)
         out["truth"].put(tick.truth)
 
@@ -138,6 +155,8 @@ def build(
         liveliness.close()
         if missing and not stop.is_set():
             sim.close()
+            if worker is not None:
+                worker.close()
             raise RuntimeError(
                 f"not alive after {params.await_timeout_s:.0f} s: {', '.join(sorted(missing))}"
             )
@@ -170,6 +189,8 @@ def build(
                     next_wall = max(next_wall, time.monotonic() - params.control_period_s)
                 tick = sim.step()
         finally:
+            if worker is not None:
+                worker.close()
             sim.close()
 
     node.on("cmd_vel", on_cmd_vel)

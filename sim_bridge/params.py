@@ -41,8 +41,12 @@ class SimParams:
     tag_cell_px: PositiveInt
     tag_thickness_m: Positive
     depth_camera: bool
+    render_worker: bool
+    render_slots: PositiveInt
     clearance_max_m: Positive
     lockstep_deadline_s: Positive
+    image_latency_ticks: NonNegativeInt
+    scan_latency_ticks: NonNegativeInt
     await_timeout_s: Positive
 
     def check(self) -> None:

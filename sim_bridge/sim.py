@@ -25,6 +25,7 @@ from common.robot import Robot
 from sim_bridge import robot as robot_mjcf
 from sim_bridge.actuation import BaseDrive, HeadDrive
 from sim_bridge.params import SimParams
+from sim_bridge.render import Frame
 from sim_bridge.scenario import Scenario
 from sim_bridge.sensors import Camera, DepthCamera, Joints, Laser
 from sim_bridge.truth import Truth
@@ -34,7 +35,9 @@ from sim_bridge.world import build_model
 @dataclass(frozen=True)
 class Tick:
     """The messages of one control tick; ``scan``, ``image`` and ``depth`` are None when not
-    due (the depth is rendered at the scan's ticks, when the sim renders it at all)."""
+    due (the depth is rendered at the scan's ticks, when the sim renders it at all), and
+    ``image`` and ``depth`` also when the render is deferred: ``frame`` then says what to
+    render of the current state (:mod:`sim_bridge.render`)."""
 
     clock: Clock
     joint_states: JointState
@@ -42,6 +45,7 @@ class Tick:
     image: Image | None
     truth: SimTruth
     depth: Image | None = None
+    frame: Frame | None = None
 
 
 class _Schedule:
@@ -64,8 +68,9 @@ class Simulation:
     """A scenario's world with the robot at its start pose.
 
     ``camera=False`` skips the renderer (no images), for physics-only uses; ``depth=True`` also
-    renders the head camera's depth at each scan. Call :meth:`close` (or use it as a context
-    manager) to free the renderers."""
+    renders the head camera's depth at each scan; ``defer_render=True`` renders neither but
+    says in each tick's ``frame`` what is due, for a :class:`~sim_bridge.render.RenderWorker`.
+    Call :meth:`close` (or use it as a context manager) to free the renderers."""
 
     def __init__(
         self,
@@ -75,6 +80,7 @@ class Simulation:
         *,
         camera: bool = True,
         depth: bool = False,
+        defer_render: bool = False,
     ) -> None:
         self.scenario = scenario
         self.robot = robot
@@ -87,8 +93,11 @@ class Simulation:
         self._base = BaseDrive(robot)
         self._head = HeadDrive(robot, scenario.robot.head_rad)
         self._laser = Laser(self.model, robot, params)
-        self._camera = Camera(self.model, robot) if camera else None
-        self._depth = DepthCamera(self.model, robot) if depth else None
+        self._images = camera
+        self._depths = depth
+        self._defer = defer_render
+        self._camera = Camera(self.model, robot) if camera and not defer_render else None
+        self._depth = DepthCamera(self.model, robot) if depth and not defer_render else None
         self._joints = Joints(self.model, robot)
         self._truth = Truth(self.model, robot, params)
         self._scan_schedule = _Schedule(robot.laser_rate_hz)
@@ -163,18 +172,23 @@ class Simulation:
         """The messages due at the current tick (at tick 0: every sensor)."""
         now = self.time_ns
         scan = self.cast_scan() if self._scan_schedule.due(now) else None
-        image = None
-        if self._camera is not None and self._image_schedule.due(now):
-            image = self.render_image()
-        depth = self.render_depth() if scan is not None and self._depth is not None else None
+        image_due = self._images and self._image_schedule.due(now)
+        depth_due = self._depths and scan is not None
         clock = Clock(
             Time.from_ns(now),
             self._tick,
             self._period_ns,
             scan is not None,
-            image is not None,
-            depth is not None,
+            image_due,
+            depth_due,
+            self.params.image_latency_ticks,
+            self.params.scan_latency_ticks,
         )
+        if self._defer:
+            frame = Frame(now, image_due, depth_due) if image_due or depth_due else None
+            return Tick(clock, self.joint_states(), scan, None, self.truth(), None, frame)
+        image = self.render_image() if image_due else None
+        depth = self.render_depth() if depth_due else None
         return Tick(clock, self.joint_states(), scan, image, self.truth(), depth)
 
     # --- sensors, usable alone --------------------------------------------------------------
@@ -190,13 +204,13 @@ class Simulation:
     def render_image(self) -> Image:
         """The head camera's frame of the current state."""
         if self._camera is None:
-            raise RuntimeError("this Simulation was made with camera=False")
+            raise RuntimeError("this Simulation renders no image in line (camera or defer_render)")
         return self._camera.image(self.data, self.time_ns)
 
     def render_depth(self) -> Image:
         """The head camera's depth (``32FC1``, m) of the current state."""
         if self._depth is None:
-            raise RuntimeError("this Simulation was made with depth=False")
+            raise RuntimeError("this Simulation renders no depth in line (depth or defer_render)")
         return self._depth.image(self.data, self.time_ns)
 
     def joint_states(self) -> JointState:

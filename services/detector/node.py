@@ -11,7 +11,7 @@ import numpy as np
 
 from common.camera import corners_to_features
 from common.goal import load_target
-from common.lockstep import on_image
+from common.lockstep import IMAGE, on_image
 from common.messages import Float32MultiArray, Image, TagDetection
 from common.node import Node, Service, add_target_arg, run_service
 from common.robot import load_robot
@@ -66,7 +66,7 @@ def build(node: Node, params: DetectorParams, args: argparse.Namespace) -> None:
 
     node.on_new_episode(new_episode)
     node.on("image", store, latest=True)
-    node.trigger(detect, topics=["image"], when=on_image, needs={"image": on_image})
+    node.trigger(detect, topics=["image"], when=on_image, needs={"image": IMAGE})
 
 
 SERVICE = Service("detector", __doc__, DetectorParams, PARAMS_FILE, build, add_target_arg)

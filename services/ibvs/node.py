@@ -10,7 +10,7 @@ import sys
 import numpy as np
 
 from common.goal import load_target
-from common.lockstep import every_tick, on_image
+from common.lockstep import EVERY_TICK, IMAGE, on_image
 from common.messages import Float32MultiArray, JointState
 from common.node import Node, Service, add_target_arg, run_service
 from common.robot import load_robot
@@ -51,7 +51,7 @@ def build(node: Node, params: IbvsParams, args: argparse.Namespace) -> None:
     node.on("joint_states", on_joints)
     node.on("vf", store)
     node.trigger(
-        control, topics=["vf"], when=on_image, needs={"vf": on_image, "joint_states": every_tick}
+        control, topics=["vf"], when=on_image, needs={"vf": IMAGE, "joint_states": EVERY_TICK}
     )
 
 

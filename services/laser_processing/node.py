@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 
-from common.lockstep import on_depth, on_scan
+from common.lockstep import DEPTH, EVERY_TICK, SCAN, on_scan
 from common.messages import (
     Float32MultiArray,
     Header,
@@ -146,10 +146,10 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     node.on_new_episode(new_episode)
     node.on("scan", store)
     node.on("joint_states", on_joints)
-    needs = {"scan": on_scan, "joint_states": on_scan}
+    needs = {"scan": SCAN, "joint_states": EVERY_TICK}
     if depth_out is not None:
         node.on("depth", on_depth_image)
-        needs["depth"] = on_depth
+        needs["depth"] = DEPTH
     node.trigger(process, topics=["scan"], when=on_scan, needs=needs)
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from common import params as params_mod
 from common.goal import load_target
-from common.lockstep import every_tick, on_image, on_scan
+from common.lockstep import EVERY_TICK, IMAGE_CHAIN, SCAN_CHAIN, every_tick
 from common.messages import (
     NS_PER_S,
     Float32MultiArray,
@@ -250,13 +250,13 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         period_s=params.period_s,
         when=every_tick,
         needs={
-            "joint_states": every_tick,
-            "ibvs_cmd": on_image,
-            "vf": on_image,
-            "spiral_cmd": on_scan,
-            "spiral_center": on_scan,
-            "nb_obst": on_scan,
-            "scan_fused": on_scan,
+            "joint_states": EVERY_TICK,
+            "ibvs_cmd": IMAGE_CHAIN,
+            "vf": IMAGE_CHAIN,
+            "spiral_cmd": SCAN_CHAIN,
+            "spiral_center": SCAN_CHAIN,
+            "nb_obst": SCAN_CHAIN,
+            "scan_fused": SCAN_CHAIN,
         },
     )
 

@@ -12,8 +12,8 @@ import numpy as np
 
 from common.camera import depth_from_tag
 from common.goal import load_target
-from common.lockstep import every_tick, on_image, on_scan, previous_tick
-from common.messages import Float32MultiArray, Int32, JointState
+from common.lockstep import EVERY_TICK, SCAN, Need, on_scan
+from common.messages import Clock, Float32MultiArray, Int32, JointState
 from common.node import Node, Service, add_target_arg, restore_defaults, run_service
 from common.robot import load_robot
 from common.topics import MODE_IBVS
@@ -26,6 +26,21 @@ from services.spiral.law import (
     spiral_command,
     target_side,
 )
+
+
+def _features_lag(clock: Clock) -> int:
+    return clock.image_latency - clock.scan_latency
+
+
+def _mode_lag(clock: Clock) -> int:
+    return 1 - clock.scan_latency
+
+
+# Lockstep: the mixer uses the command of the scan at tick s at tick s + scan_latency, so the
+# law sees what the mixer sees then: the features of the images up to that tick less the image
+# latency (none newer than the scan), and the mode the mixer had at the tick before.
+FEATURES_AT_USE = Need("image", _features_lag)
+MODE_AT_USE = Need(lag=_mode_lag)
 
 
 def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
@@ -74,10 +89,10 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
         topics=["spiral_center"],
         when=on_scan,
         needs={
-            "spiral_center": on_scan,
-            "vf": on_image,
-            "joint_states": every_tick,
-            "mix_mode": previous_tick,
+            "spiral_center": SCAN,
+            "vf": FEATURES_AT_USE,
+            "joint_states": EVERY_TICK,
+            "mix_mode": MODE_AT_USE,
         },
     )
 

@@ -15,7 +15,7 @@ import pytest
 import zenoh
 
 from common.liveliness import Liveliness
-from common.lockstep import every_tick, on_image
+from common.lockstep import EVERY_TICK, IMAGE, every_tick, on_image
 from common.messages import Clock, Float32MultiArray, Header, Time, Twist
 from common.node import FailureCounter, Node
 from common.topics import TOPICS, info_key
@@ -98,7 +98,7 @@ def test_lockstep_trigger_waits_for_every_input_due_at_the_tick(router, namespac
             if len(fired) == 2:
                 done.set()
 
-        node.trigger(compute, when=on_image, needs={"vf": on_image})
+        node.trigger(compute, when=on_image, needs={"vf": IMAGE})
         thread, stop = spin_in_thread(node)
         wait_alive(client, namespace, "gated")
         clock = client.declare_publisher(
@@ -162,7 +162,7 @@ TRIGGERS = {
     "topic": ("realtime", {"topics": ["vf"]}),
     "timer": ("realtime", {"period_s": 0.01}),
     "clock": ("lockstep", {"when": every_tick}),
-    "gate": ("lockstep", {"when": every_tick, "needs": {"vf": every_tick}}),
+    "gate": ("lockstep", {"when": every_tick, "needs": {"vf": EVERY_TICK}}),
 }
 
 
@@ -301,7 +301,7 @@ def test_a_clock_that_goes_back_starts_a_new_episode(router, namespace, client) 
                 changed.notify_all()
 
         node.on("vf", lambda msg: latest_vf.__setitem__(0, msg.header.stamp.ns))
-        node.trigger(compute, when=every_tick, needs={"vf": every_tick})
+        node.trigger(compute, when=every_tick, needs={"vf": EVERY_TICK})
         node.on_new_episode(reset)
         thread, stop = spin_in_thread(node)
         wait_alive(client, namespace, "episodic")
@@ -329,7 +329,7 @@ def test_info_says_what_a_pending_tick_waits_for(router, namespace, client) -> N
     with zenoh.open(client_config(router)) as session:
         node = Node("waiting", session, namespace, clock_mode="lockstep")
         node.on("clock", lambda _clock: clocked.set())
-        node.trigger(lambda: None, when=every_tick, needs={"vf": every_tick})
+        node.trigger(lambda: None, when=every_tick, needs={"vf": EVERY_TICK})
         thread, stop = spin_in_thread(node)
         wait_alive(client, namespace, "waiting")
         assert node.info()["waiting_for"] == []

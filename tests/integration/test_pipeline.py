@@ -65,6 +65,38 @@ def test_two_lockstep_runs_have_identical_pose_sequences(tmp_path, namespace) ->
     assert outs[0] == outs[1]
 
 
+REFERENCE_TRACE = Path(__file__).parents[1] / "data" / "table_chair_lockstep_25s_latency0.csv"
+ZERO_LATENCY = ["sim.image_latency_ticks=0", "sim.scan_latency_ticks=0"]
+
+
+def test_latency_zero_reproduces_the_trace_recorded_before_declared_latency(
+    tmp_path, namespace
+) -> None:
+    """With no declared latency, each tick's command waits for that tick's own image and scan
+    as before issue 12: the whole trace (poses, mixer state, d(O_s), corner error, guard) equals
+    the one recorded on the code before it, row for row, up to the 25 s cap."""
+    cap_s = 25.0
+    config = RunConfig(
+        "table_chair",
+        tmp_path / "run",
+        namespace=namespace,
+        progress=False,
+        report=False,
+        max_sim_s=cap_s,
+        overrides=ZERO_LATENCY,
+    )
+    run_scenario(config)
+    with (config.out / "trace.csv").open() as f:
+        rows = [r for r in csv.reader(f)]
+    with REFERENCE_TRACE.open() as f:
+        reference = list(csv.reader(f))
+    assert rows[0] == reference[0]
+    assert len(reference) == round(cap_s * 100) + 2  # the header and every tick from t = 0
+    # Every tick before the cap: the mixer's status of the last tick may reach the recorder
+    # after the launcher stopped the run (a row takes the latest status at or before its tick).
+    assert rows[1 : len(reference) - 1] == reference[1:-1]
+
+
 def test_a_scenario_file_given_by_path_runs_the_same_way(tmp_path, namespace) -> None:
     moved = tmp_path / "my_room.toml"
     text = resolve("empty").read_text().replace('name = "empty"', 'name = "my_room"')

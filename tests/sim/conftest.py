@@ -60,11 +60,13 @@ def scenario_of() -> Any:
 
 @pytest.fixture
 def make_sim(robot: Robot, sim_params: SimParams) -> Iterator[Any]:
-    """``make_sim(scenario, camera=False)``: a Simulation, closed after the test."""
+    """``make_sim(scenario, camera=False, **options)``: a Simulation, closed after the test."""
     made: list[Simulation] = []
 
-    def make(scenario: Scenario, camera: bool = False, params: SimParams = sim_params):
-        sim = Simulation(scenario, robot, params, camera=camera)
+    def make(
+        scenario: Scenario, camera: bool = False, params: SimParams = sim_params, **options: Any
+    ):
+        sim = Simulation(scenario, robot, params, camera=camera, **options)
         made.append(sim)
         return sim
 

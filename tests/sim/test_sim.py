@@ -68,7 +68,7 @@ def test_same_inputs_give_bit_identical_outputs(make_sim, sim_params) -> None:
 def test_render_needs_the_camera_and_close_is_idempotent(make_sim) -> None:
     sim = make_sim(load_scenario("empty"))
     assert sim.step().image is None
-    with pytest.raises(RuntimeError, match="camera=False"):
+    with pytest.raises(RuntimeError, match="renders no image in line"):
         sim.render_image()
     sim.close()
     sim.close()
