@@ -104,16 +104,30 @@ class _Reader:
             raise self.fail(name, "expected a list of strings")
         return list(value)
 
-    def floats(self, name: str, length: int | None = None, finite: bool = True) -> np.ndarray:
-        """A list of numbers (small arrays travel as msgpack lists)."""
+    def float_list(self, name: str, length: int | None = None, finite: bool = True) -> list[float]:
+        """A list of numbers as Python floats (small arrays travel as msgpack lists), checked
+        without numpy: on lists of a few values its per-call cost is most of a decode."""
         value = self._get(name)
-        if not isinstance(value, list) or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in value
-        ):
+        if not isinstance(value, list):
             raise self.fail(name, "expected a list of numbers")
-        array = np.asarray(value, dtype=np.float64)
-        self._check_array(name, array, length, finite)
-        return array
+        numbers = []
+        for v in value:
+            kind = type(v)  # bool is not a number here: type(True) is bool, not int
+            if kind is float:
+                numbers.append(v)
+            elif kind is int:
+                numbers.append(float(v))
+            else:
+                raise self.fail(name, "expected a list of numbers")
+        if length is not None and len(numbers) != length:
+            raise self.fail(name, f"expected {length} values, got {len(numbers)}")
+        if finite and not all(map(math.isfinite, numbers)):
+            raise self.fail(name, "expected finite numbers, got NaN or inf")
+        return numbers
+
+    def floats(self, name: str, length: int | None = None, finite: bool = True) -> np.ndarray:
+        """A list of numbers as a float64 array."""
+        return np.asarray(self.float_list(name, length, finite), dtype=np.float64)
 
     def f32_binary(self, name: str, length: int | None = None, finite: bool = False) -> np.ndarray:
         """A little-endian float32 array sent as msgpack binary."""
@@ -485,12 +499,12 @@ class JointState(Message):
     def read(cls, r: _Reader, **_: Any) -> JointState:
         names = r.strs("name")
         n = len(names)
-        msg = cls(_header(r), names, r.floats("position", n).tolist())
+        msg = cls(_header(r), names, r.float_list("position", n))
         for attr in ("velocity", "effort"):
-            values = r.floats(attr)
-            if values.size not in (0, n):
-                raise r.fail(attr, f"expected 0 or {n} values, got {values.size}")
-            setattr(msg, attr, values.tolist())
+            values = r.float_list(attr)
+            if len(values) not in (0, n):
+                raise r.fail(attr, f"expected 0 or {n} values, got {len(values)}")
+            setattr(msg, attr, values)
         return msg
 
 
@@ -583,7 +597,7 @@ class JointTrajectory(Message):
                 raise p.fail("velocities", f"expected 0 or {len(names)} values")
             points.append(
                 JointTrajectoryPoint(
-                    p.floats("positions", len(names)).tolist(),
+                    p.float_list("positions", len(names)),
                     velocities.tolist(),
                     Time.read(p.sub("time_from_start")),
                 )
@@ -758,10 +772,10 @@ class SimTruth(Message):
     def read(cls, r: _Reader, **_: Any) -> SimTruth:
         return cls(
             _header(r),
-            r.floats("pose", 3).tolist(),
+            r.float_list("pose", 3),
             r.float("head_pan"),
-            r.floats("camera", 4).tolist(),
-            r.floats("velocity", 2).tolist(),
+            r.float_list("camera", 4),
+            r.float_list("velocity", 2),
             r.strs("contacts"),
             r.float("clearance_m", finite=False),
             r.int("deadline_misses", minimum=0),

@@ -32,6 +32,7 @@ class SimParams:
     caster_offset_m: Positive
     caster_timeconst_s: Positive
     base_clearance_m: NonNegative
+    floor_margin_m: NonNegative
     head_mass_kg: Positive
     head_size_m: list[Positive]
     head_kp: Positive

@@ -54,6 +54,7 @@ ARMCHAIR_ARM_WIDTH = 0.15  # of sy
 ARMCHAIR_BACK_THICKNESS = 0.2  # of sx
 
 # Rendering: a headlight at the camera and a light from above; no shadows.
+FLOOR_GRID_M = 0.5  # the floor plane's rendering grid (MJCF plane size[2])
 HEADLIGHT = 'ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"'
 TOP_LIGHT = 'pos="0 0 6" dir="0 0 -1" directional="true" diffuse="0.3 0.3 0.3" specular="0 0 0"'
 MATERIALS = {
@@ -241,6 +242,29 @@ def tag_xml(scenario: Scenario, params: SimParams) -> str:
     )
 
 
+def scene_reach_m(scenario: Scenario) -> float:
+    """How far from the world's origin anything of the scene lies (m): the robot's start, the
+    tag and every obstacle's primitives."""
+    reach = max(math.hypot(*scenario.robot.pose[:2]), math.hypot(*scenario.target.position[:2]))
+    for obstacle in scenario.obstacles:
+        (px, py), _, parts = obstacle_parts(obstacle)
+        for part in parts:
+            lx, ly, _ = part.centre
+            size = math.hypot(*part.size[:2]) if part.shape == "box" else part.size[0]
+            reach = max(reach, math.hypot(px, py) + math.hypot(lx, ly) + size)
+    return reach
+
+
+def floor_size(scenario: Scenario, params: SimParams) -> str:
+    """The floor plane's MJCF size: infinite (``floor_margin_m = 0``), or a square reaching
+    ``floor_margin_m`` beyond everything in the scene. MuJoCo draws an infinite plane as a grid
+    out to the far clip: on llvmpipe that is most of a frame's cost."""
+    if params.floor_margin_m == 0:
+        return _n(0, 0, FLOOR_GRID_M)
+    half = scene_reach_m(scenario) + params.floor_margin_m
+    return _n(half, half, FLOOR_GRID_M)
+
+
 def scene_xml(scenario: Scenario, robot: Robot, params: SimParams) -> str:
     """The scene's MJCF document; it includes :data:`ROBOT_FILE` and :data:`TAG_FILE`."""
     obstacles = [g for i, o in enumerate(scenario.obstacles) for g in obstacle_xml(i, o)]
@@ -271,7 +295,8 @@ def scene_xml(scenario: Scenario, robot: Robot, params: SimParams) -> str:
   </asset>
   <worldbody>
     <light {TOP_LIGHT} castshadow="false"/>
-    <geom name="{FLOOR_GEOM}" type="plane" size="0 0 0.5" material="floor" group="{FLOOR_GROUP}"
+    <geom name="{FLOOR_GEOM}" type="plane" size="{floor_size(scenario, params)}" material="floor"
+          group="{FLOOR_GROUP}"
           contype="{robot_mjcf.FLOOR_BIT}" conaffinity="{robot_mjcf.FLOOR_BIT}"/>
     {body}
     {tag_xml(scenario, params)}
