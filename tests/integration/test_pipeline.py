@@ -66,7 +66,8 @@ def test_two_lockstep_runs_have_identical_pose_sequences(tmp_path, namespace) ->
 
 
 REFERENCE_TRACE = Path(__file__).parents[1] / "data" / "table_chair_lockstep_25s_latency0.csv"
-ZERO_LATENCY = ["sim.image_latency_ticks=0", "sim.scan_latency_ticks=0"]
+# What the code before issue 12 did: no declared latency, the infinite floor.
+BEFORE_ISSUE_12 = ["sim.image_latency_ticks=0", "sim.scan_latency_ticks=0", "sim.floor_margin_m=0"]
 
 
 def test_latency_zero_reproduces_the_trace_recorded_before_declared_latency(
@@ -83,7 +84,7 @@ def test_latency_zero_reproduces_the_trace_recorded_before_declared_latency(
         progress=False,
         report=False,
         max_sim_s=cap_s,
-        overrides=ZERO_LATENCY,
+        overrides=BEFORE_ISSUE_12,
     )
     run_scenario(config)
     with (config.out / "trace.csv").open() as f:
