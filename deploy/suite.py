@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import statistics
 import sys
@@ -152,6 +153,60 @@ def summary(runs: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return table
 
 
+def default_jobs() -> int:
+    """Runs at a time by default: one per core this process may use (each run's processes
+    keep about one core busy in lockstep)."""
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+def progress_line(done: int, total: int, outcomes: Sequence[str], elapsed_s: float) -> str:
+    """One line for the whole suite: runs done, outcomes so far, elapsed and the estimated time
+    left (the mean wall time per run so far, times the runs left)."""
+    counts = ", ".join(f"{n} {o}" for o in OUTCOMES if (n := outcomes.count(o)))
+    eta = _clock(elapsed_s / done * (total - done)) if done else "?"
+    return f"[{done}/{total}] {counts or 'none done'}; {_clock(elapsed_s)} elapsed, ~{eta} left"
+
+
+def _clock(seconds: float) -> str:
+    minutes, secs = divmod(round(seconds), 60)
+    return f"{minutes}m{secs:02d}s" if minutes else f"{secs}s"
+
+
+class _Progress:
+    """The suite's progress line on stderr: rewritten in place on a terminal, a line per
+    update otherwise (a log)."""
+
+    def __init__(self, total: int) -> None:
+        self._total = total
+        self._started = time.monotonic()
+        self._outcomes: list[str] = []
+        self._tty = sys.stderr.isatty()
+
+    def update(self, outcome: str | None = None) -> None:
+        if outcome is not None:
+            self._outcomes.append(outcome)
+        line = progress_line(
+            len(self._outcomes), self._total, self._outcomes, time.monotonic() - self._started
+        )
+        print(
+            f"\r\033[K{line}" if self._tty else line,
+            end="" if self._tty else "\n",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def row(self, text: str, outcome: str) -> None:
+        """A run's table row on stdout (the progress line cleared first), then the line."""
+        if self._tty:
+            print("\r\033[K", end="", file=sys.stderr, flush=True)
+        print(text, flush=True)
+        self.update(outcome)
+
+    def close(self) -> None:
+        if self._tty:
+            print(file=sys.stderr)
+
+
 def run_suite(
     scenarios: Iterable[str],
     criteria: Sequence[str],
@@ -162,6 +217,7 @@ def run_suite(
     max_sim_s: float | None = None,
     jobs: int = 1,
     rooms: Path | None = None,
+    show_progress: bool = False,
 ) -> list[dict[str, Any]]:
     """Every (scenario, profile, criterion), ``jobs`` at a time, each with its own router,
     port and namespace; ``suite.json`` is rewritten after each run. Every scenario and every
@@ -199,13 +255,19 @@ def run_suite(
         config.cancel = cancel
     runs: list[dict[str, Any]] = []
     print(header(), flush=True)
+    progress = _Progress(len(configs)) if show_progress else None
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(run_scenario, config): scenario for scenario, config in configs}
         try:
+            if progress is not None:
+                progress.update()
             for future in as_completed(futures):
                 result = with_efficiency(future.result(), futures[future], shortest)
                 runs.append(result)
-                print(row(result), flush=True)
+                if progress is None:
+                    print(row(result), flush=True)
+                else:
+                    progress.row(row(result), result["outcome"])
                 (out / "suite.json").write_text(
                     json.dumps({"runs": runs, "summary": summary(runs)}, indent=2) + "\n"
                 )
@@ -214,6 +276,9 @@ def run_suite(
             for future in futures:
                 future.cancel()
             raise
+        finally:
+            if progress is not None:
+                progress.close()
     return runs
 
 
@@ -241,7 +306,11 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
         help="end each run after S sim seconds (a quick check)",
     )
     parser.add_argument(
-        "--jobs", type=int, default=1, help="runs at a time (each its own router and processes)"
+        "--jobs",
+        type=int,
+        default=default_jobs(),
+        help="runs at a time, each its own router and processes (default: one per core, "
+        f"{default_jobs()} here)",
     )
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(list(argv))
@@ -259,15 +328,17 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
             args.max_sim_s,
             args.jobs,
             args.rooms,
+            show_progress=True,
         )
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
+    wall_s = time.monotonic() - started
     print()
     print(summary_table(summary(runs)))
     arrived = sum(r["outcome"] == "arrived" for r in runs)
     print(
-        f"{arrived}/{len(runs)} arrived in {time.monotonic() - started:.0f} s; "
+        f"{arrived}/{len(runs)} arrived; wall time {wall_s:.0f} s with --jobs {args.jobs}; "
         f"{args.out / 'suite.json'}"
     )
     return 0
