@@ -3,7 +3,8 @@ NS/ibvs/vf and NS/scan_fused (its guard and way checks: laser processing's obsta
 the laser's returns with the head camera's depth where it fuses them) →
 NS/mobile_base_controller/cmd_vel, NS/head_controller/command, NS/mix/mode and NS/mix/status,
 at rate_hz (thesis §3.2, App. F; docs/design.md#mixer). Realtime: on its own timer; lockstep:
-once per tick, when every input due at that tick has arrived.
+once per tick, with that tick's joint states and the image and scan chains' outputs of their
+declared latency before it (docs/design.md#lockstep).
 
 A tick whose computation fails (counted in the node's ``failed``) publishes a stop for that
 tick instead: zero cmd_vel and the head held at its measured angle, as for a stale input, and
