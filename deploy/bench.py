@@ -37,7 +37,7 @@ from common.topics import liveliness_key
 from deploy import bench_hop
 from deploy.launch import endpoint, free_port, router_config
 from deploy.run import RunConfig, run_scenario
-from deploy.suite import run_suite
+from deploy.suite import run_suite, scenarios_of
 from services.detector.detection import (
     PARAMS_FILE as DETECTOR_FILE,
 )
@@ -58,6 +58,7 @@ from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
 from services.spiral.law import SpiralParams, head_omega, latch, spiral_omega
 from sim_bridge.bench import bench_tick
 from sim_bridge.params import load_sim_params
+from sim_bridge.rooms import load_room_params, write_rooms
 from sim_bridge.scenario import catalogue, load_scenario
 from sim_bridge.sim import Simulation
 
@@ -70,17 +71,18 @@ HOP_PERIOD_S = 0.01  # between rounds of (twist, scan, image): no queueing in th
 MATCH_POLL_S = 0.01
 THROUGHPUT_S = 2.0
 START_TIMEOUT_S = 60.0
-TARGETS = {  # issue 5's targets on this 2-core machine, for the table
+TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the table
     "laser_processing_ms": "<= 0.3 median",
     "laser_worst_case_ms": "< 67 (the scan period) median",
     "laser_seed_ratio": ">= 50",
     "depth_scan_ms": "<= 2 median (issue 19)",
     "detector_ms": "<= 5 median",
-    "scan_to_cmd_ms": "<= 3 p99",
+    "scan_to_cmd_ms": "<= 5 p99 (issue 12)",
     "image_to_cmd_ms": "<= 10 p99",
-    "lockstep_rtf": ">= 10",
-    "lockstep_rtf_composed": ">= 30",
-    "suite_wall_s": "<= 300",
+    "lockstep_rtf": ">= 6 (issue 12)",
+    "lockstep_rtf_composed": ">= 10 (issue 12)",
+    "suite_wall_s": "<= 240 (issue 12)",
+    "rooms100_wall_s": "<= 900 (issue 12)",
 }
 
 
@@ -348,6 +350,33 @@ def bench_suite(out: Path, jobs: int) -> float:
     return round(time.monotonic() - start, 1)
 
 
+ROOMS_SEED = 1  # the rooms docs/results.md evaluates on
+ROOMS_SAMPLE = 20  # of its 100: room i is the same whatever the count (seed and index)
+ROOMS_FULL = 100
+
+
+def bench_rooms(out: Path, count: int, jobs: int) -> dict[str, float]:
+    """The wall time of the first ``count`` rooms of seed 1 (distance prediction, default
+    profile), and from it the estimate for the 100 that docs/results.md runs."""
+    write_rooms(count, ROOMS_SEED, out / "rooms", load_robot(), load_room_params())
+    start = time.monotonic()
+    run_suite(
+        scenarios_of(out / "rooms"),
+        ["prediction"],
+        ["default"],
+        "lockstep",
+        out / "runs",
+        jobs=jobs,
+        rooms=out / "rooms",
+    )
+    wall_s = time.monotonic() - start
+    return {
+        "rooms": count,
+        "wall_s": round(wall_s, 1),
+        "rooms100_estimate_s": round(wall_s * ROOMS_FULL / count, 1),
+    }
+
+
 def table(figures: dict[str, Any]) -> str:
     lines = [f"{'figure':<28} {'value':<52} target"]
     for name, value in figures.items():
@@ -366,6 +395,14 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
         default=SUITE_JOBS,
         metavar="N",
         help=f"the suite's runs at a time (default {SUITE_JOBS}: one per core here)",
+    )
+    parser.add_argument(
+        "--rooms",
+        type=int,
+        default=ROOMS_SAMPLE,
+        metavar="N",
+        help=f"after the suite, the first N rooms of seed {ROOMS_SEED} for the estimate of the "
+        f"100 rooms' wall time (default {ROOMS_SAMPLE}; 0: skip)",
     )
     parser.add_argument(
         "--no-pipeline",
@@ -387,6 +424,10 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
             figures.update(bench_pipeline(Path(tmp)))
         if not args.no_suite and not args.no_pipeline:
             figures["suite_wall_s"] = bench_suite(Path(tmp) / "suite", args.suite_jobs)
+            if args.rooms:
+                figures["rooms100_wall_s"] = bench_rooms(
+                    Path(tmp) / "rooms", args.rooms, args.suite_jobs
+                )
     print(table(figures))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
