@@ -150,6 +150,9 @@ class TickGate:
         max_pending: int = 1000,
         max_held: int = 1000,
     ) -> None:
+        for topic, need in needs.items():
+            if not isinstance(need, Need):
+                raise TypeError(f"lockstep need of {topic!r}: expected a Need, got {need!r}")
         self._when = when
         self._needs = dict(needs)
         self._order = {topic: i for i, topic in enumerate(self._needs)}

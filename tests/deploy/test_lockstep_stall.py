@@ -10,7 +10,7 @@ import threading
 
 import zenoh
 
-from common.lockstep import every_tick
+from common.lockstep import EVERY_TICK, every_tick
 from common.node import Node
 from deploy.launch import Processes, client_config, service_command
 from sim_bridge.scenario import resolve
@@ -37,7 +37,7 @@ def test_a_stalled_lockstep_pipeline_ends_the_run_naming_the_stage(
     stop = threading.Event()
     with zenoh.open(client_config(router)) as session:
         nodes = [
-            stand_in(session, namespace, "mixer", "cmd_vel", {"ibvs_cmd": every_tick}),
+            stand_in(session, namespace, "mixer", "cmd_vel", {"ibvs_cmd": EVERY_TICK}),
             stand_in(session, namespace, "ibvs", "ibvs_cmd", {}),
         ]
         threads = [threading.Thread(target=n.spin, args=(stop,), daemon=True) for n in nodes]
