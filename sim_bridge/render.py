@@ -30,7 +30,7 @@ log = logging.getLogger(__name__)
 
 FREE_WAIT_S = 0.5  # lockstep: how often a capture waiting for a free copy checks the worker
 
-Deliver = Callable[[str, Image], None]
+Publish = Callable[[str, Image], None]
 """Publish a rendered frame: ``("image" | "depth", message)``."""
 
 
@@ -58,7 +58,7 @@ class RenderWorker:
         self,
         model: mujoco.MjModel,
         robot: Robot,
-        deliver: Deliver,
+        deliver: Publish,
         *,
         depth: bool,
         slots: int,
@@ -87,11 +87,7 @@ class RenderWorker:
         while True:
             self._raise_if_failed()
             try:
-                copy = (
-                    self._free.get(timeout=FREE_WAIT_S)
-                    if not self._drop_when_busy
-                    else (self._free.get_nowait())
-                )
+                copy = self._free.get(block=not self._drop_when_busy, timeout=FREE_WAIT_S)
                 break
             except queue.Empty:
                 if self._drop_when_busy:
