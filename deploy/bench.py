@@ -81,6 +81,9 @@ TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the 
     "image_to_cmd_ms": "<= 10 p99",
     "lockstep_rtf": ">= 6 (issue 12)",
     "lockstep_rtf_composed": ">= 10 (issue 12)",
+    "lockstep_rtf_controllers_composed": ">= 10 (issue 12, either composition)",
+    "scan_to_cmd_ms_controllers_composed": "<= 5 p99 (issue 12, either deployment)",
+    "image_to_cmd_ms_controllers_composed": "<= 10 p99",
     "suite_wall_s": "<= 240 (issue 12)",
     "rooms100_wall_s": "<= 900 (issue 12)",
 }
@@ -272,68 +275,55 @@ def _restamped(scan: LaserScan, stamp_ns: int) -> LaserScan:
 
 
 def bench_pipeline(out: Path) -> dict[str, Any]:
-    """The real processes on the bench scene: realtime latencies, lockstep real-time factors
-    (one process per service, then composed), peak memory."""
-    realtime = run_scenario(
-        RunConfig(
-            BENCH_SCENE,
-            out / "realtime",
-            clock="realtime",
-            namespace=f"bench_rt_{uuid.uuid4().hex[:6]}",
-            progress=False,
-            report=False,
+    """The real processes on the bench scene: realtime latencies and lockstep real-time
+    factors, with one process per service, with every service composed in one process, and
+    with the controllers composed beside the sim's own process; peak memory."""
+
+    def run(name: str, **config: Any) -> dict[str, Any]:
+        namespace = f"bench_{name}_{uuid.uuid4().hex[:6]}"
+        return run_scenario(
+            RunConfig(
+                BENCH_SCENE, out / name, namespace=namespace, progress=False, report=False, **config
+            )
         )
-    )
-    lockstep = run_scenario(
-        RunConfig(
-            BENCH_SCENE,
-            out / "lockstep",
-            namespace=f"bench_ls_{uuid.uuid4().hex[:6]}",
-            progress=False,
-            report=False,
+
+    runs = {
+        "realtime": run("realtime", clock="realtime"),
+        "realtime_controllers": run(
+            "realtime_controllers", clock="realtime", compose="controllers"
+        ),
+        "lockstep": run("lockstep"),
+        "lockstep_depth": run("lockstep_depth", overrides=["sim.depth_camera=true"]),
+        "composed": run("composed", compose="all"),
+        "composed_controllers": run("composed_controllers", compose="controllers"),
+    }
+    lockstep = runs["lockstep"]
+
+    def same_outcome(name: str) -> bool:
+        ran = runs[name]
+        return (lockstep["outcome"], lockstep["time_to_goal_s"]) == (
+            ran["outcome"],
+            ran["time_to_goal_s"],
         )
-    )
-    depth = run_scenario(
-        RunConfig(
-            BENCH_SCENE,
-            out / "lockstep_depth",
-            namespace=f"bench_ld_{uuid.uuid4().hex[:6]}",
-            overrides=["sim.depth_camera=true"],
-            progress=False,
-            report=False,
-        )
-    )
-    composed = run_scenario(
-        RunConfig(
-            BENCH_SCENE,
-            out / "composed",
-            compose=True,
-            namespace=f"bench_cp_{uuid.uuid4().hex[:6]}",
-            progress=False,
-            report=False,
-        )
-    )
-    latency = realtime["latency_ms"]
+
+    latency = runs["realtime"]["latency_ms"]
+    latency_controllers = runs["realtime_controllers"]["latency_ms"]
     return {
         "scan_to_cmd_ms": _drop_n(latency["scan_to_cmd"]),
         "image_to_cmd_ms": _drop_n(latency["image_to_cmd"]),
+        "scan_to_cmd_ms_controllers_composed": _drop_n(latency_controllers["scan_to_cmd"]),
+        "image_to_cmd_ms_controllers_composed": _drop_n(latency_controllers["image_to_cmd"]),
         "stage_latency_ms": {k: _drop_n(v) for k, v in latency.items()},
         "lockstep_rtf": lockstep["real_time_factor"],
-        "lockstep_rtf_depth": depth["real_time_factor"],
-        "lockstep_rtf_composed": composed["real_time_factor"],
-        "same_outcome_composed": (lockstep["outcome"], lockstep["time_to_goal_s"])
-        == (composed["outcome"], composed["time_to_goal_s"]),
+        "lockstep_rtf_depth": runs["lockstep_depth"]["real_time_factor"],
+        "lockstep_rtf_composed": runs["composed"]["real_time_factor"],
+        "lockstep_rtf_controllers_composed": runs["composed_controllers"]["real_time_factor"],
+        "same_outcome_composed": same_outcome("composed"),
+        "same_outcome_controllers_composed": same_outcome("composed_controllers"),
         "rss_mb": lockstep["rss_mb"],
-        "rss_mb_composed": composed["rss_mb"],
-        "outcomes": {
-            name: (r["outcome"], r["time_to_goal_s"])
-            for name, r in (
-                ("realtime", realtime),
-                ("lockstep", lockstep),
-                ("lockstep_depth", depth),
-                ("composed", composed),
-            )
-        },
+        "rss_mb_composed": runs["composed"]["rss_mb"],
+        "rss_mb_controllers_composed": runs["composed_controllers"]["rss_mb"],
+        "outcomes": {name: (r["outcome"], r["time_to_goal_s"]) for name, r in runs.items()},
     }
 
 
@@ -378,10 +368,10 @@ def bench_rooms(out: Path, count: int, jobs: int) -> dict[str, float]:
 
 
 def table(figures: dict[str, Any]) -> str:
-    lines = [f"{'figure':<28} {'value':<52} target"]
+    lines = [f"{'figure':<38} {'value':<52} target"]
     for name, value in figures.items():
         text = json.dumps(value) if not isinstance(value, str) else value
-        lines.append(f"{name:<28} {text:<52} {TARGETS.get(name, '')}")
+        lines.append(f"{name:<38} {text:<52} {TARGETS.get(name, '')}")
     return "\n".join(lines)
 
 

@@ -1,11 +1,13 @@
 """Every service in one process over one Zenoh session, like ROS 2 composable nodes
 (``reactive-nav run --compose``). Each service keeps its own :class:`~common.node.Node` (its
 handlers, its dispatch thread, its liveliness token); they share the session, so a message from
-one to another never leaves the process. The sim's loop runs on the main thread.
+one to another never leaves the process. The sim's loop, where the sim is one of them, runs on
+the main thread.
 
 Run as ``python -m deploy.compose --spec FILE``, FILE a JSON object ``{"services": {NAME:
 [flags...]}}`` with each service's flags as ``reactive-nav service NAME`` takes them; the
-session is opened from the sim's connection flags.
+session is opened from the sim's connection flags, or the first service's without a sim
+(``run --compose controllers``: the sim keeps its own process, and its own core).
 
 As with one process per service, the process exits with the launcher named by the services'
 ``--exit-with-parent PID``; and a node whose dispatch thread raises takes its liveliness token
@@ -74,7 +76,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if stop.is_set():
         return 0
     died: list[str] = []
-    with zenoh.open(zenoh_config(parsed["sim"])) as session:
+    if not parsed:
+        print("composed: the spec names no service", file=sys.stderr)
+        return 2
+    with zenoh.open(zenoh_config(parsed.get("sim", next(iter(parsed.values()))))) as session:
         nodes: list[Node] = []
         threads: list[threading.Thread] = []
         sim_loop = None

@@ -1,5 +1,5 @@
 """``reactive-nav run``: one scenario end to end. A Zenoh router hosted in this process, every
-service as its own process (or all in one with ``--compose``), progress on the terminal, and at
+service as its own process (or several in one with ``--compose``), progress on the terminal, and at
 the end ``metrics.json``, ``trace.csv`` and ``report.png`` (docs/record.md). Exit status 0 iff
 the robot arrived; 2, with nothing started or written, for a bad scenario, namespace or --set.
 
@@ -48,7 +48,7 @@ from deploy.launch import (
     split_overrides,
 )
 from deploy.record import Recorder, metrics, write_trace
-from deploy.services import SERVICE_MODULES
+from deploy.services import CONTROLLERS, SERVICE_MODULES
 from services.mixer.criteria import CRITERIA, MixerParams
 from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
 from sim_bridge.rooms import check_placement
@@ -64,6 +64,10 @@ PROGRESS_PERIOD_S = 1.0
 # PACE_WARN_BELOW the run says once that it falls behind.
 PACE_WINDOW_S = 5.0
 PACE_WARN_BELOW = 0.95
+
+
+# --compose: which services share one process
+COMPOSE_GROUPS = {"all": tuple(SERVICE_MODULES), "controllers": CONTROLLERS}
 
 
 class StopRequested(Exception):  # noqa: N818 (a request, not an error)
@@ -83,7 +87,7 @@ class RunConfig:
     progress: bool = True
     report: bool = True
     max_sim_s: float | None = None  # end the run (as a timeout) sooner than the scenario's
-    compose: bool = False  # every service in one process over one Zenoh session
+    compose: str | None = None  # None, or which services share one process (COMPOSE_GROUPS)
     cancel: threading.Event | None = None  # set from another thread to stop the run
 
 
@@ -141,15 +145,29 @@ def service_commands(
 
 
 def start_services(processes: Processes, commands: dict[str, list[str]], config: RunConfig) -> None:
-    """Each service its own process, or (``compose``) all of them in one."""
-    if not config.compose:
-        for name, command in commands.items():
+    """Each service its own process, or (``compose``) a group of them in one, started first,
+    and the others each in its own (the sim last, as without)."""
+    composed = composed_services(config.compose)
+    if composed:
+        flags = {name: commands[name][len(SERVICE_ENTRY) + 1 :] for name in composed}
+        spec = config.out / "compose.json"
+        spec.write_text(json.dumps({"services": flags}, indent=2) + "\n")
+        processes.start("composed", [*COMPOSE_ENTRY, "--spec", str(spec)])
+    for name, command in commands.items():
+        if name not in composed:
             processes.start(name, command)
-        return
-    flags = {name: command[len(SERVICE_ENTRY) + 1 :] for name, command in commands.items()}
-    spec = config.out / "compose.json"
-    spec.write_text(json.dumps({"services": flags}, indent=2) + "\n")
-    processes.start("composed", [*COMPOSE_ENTRY, "--spec", str(spec)])
+
+
+def composed_services(compose: str | None) -> tuple[str, ...]:
+    """The services that ``compose`` puts in one process (none for None)."""
+    if compose is None:
+        return ()
+    try:
+        return COMPOSE_GROUPS[compose]
+    except KeyError:
+        raise ValueError(
+            f"--compose {compose!r}: expected one of {', '.join(COMPOSE_GROUPS)}"
+        ) from None
 
 
 def query_counts(session: zenoh.Session, namespace: str) -> tuple[dict[str, int], dict[str, int]]:
@@ -399,8 +417,12 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--compose",
-        action="store_true",
-        help="every service in one process over one Zenoh session (like ROS 2 composition)",
+        nargs="?",
+        const="all",
+        choices=tuple(COMPOSE_GROUPS),
+        help="services in one process over one Zenoh session (like ROS 2 composition): "
+        "'all' (the default for a bare --compose) every service, 'controllers' every service "
+        "but the sim, which keeps its own process (and its own core)",
     )
     parser.add_argument(
         "--max-sim-s",

@@ -237,3 +237,48 @@ def test_demo_prints_the_reports_path(
     out = tmp_path / "demo"
     assert demo.main(["--out", str(out)]) == 0
     assert str(out / "report.png") in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [([], None), (["--compose"], "all"), (["--compose", "controllers"], "controllers")],
+)
+def test_a_bare_compose_is_every_service(flags: list[str], expected: str | None) -> None:
+    assert run.run_parser("run").parse_args(["--scenario", SCENE, *flags]).compose == expected
+
+
+class RecordingProcesses:
+    def __init__(self) -> None:
+        self.started: list[str] = []
+
+    def start(self, name: str, _command: Sequence[str]) -> None:
+        self.started.append(name)
+
+
+@pytest.mark.parametrize(
+    ("compose", "processes", "composed"),
+    [
+        (None, [*run.SERVICE_MODULES], []),
+        ("all", ["composed"], [*run.SERVICE_MODULES]),
+        ("controllers", ["composed", "sim"], [*run.CONTROLLERS]),
+    ],
+)
+def test_compose_puts_its_group_in_one_process_started_first(
+    tmp_path: Path, compose: str | None, processes: list[str], composed: list[str]
+) -> None:
+    """The composed group starts before the processes of its own (the sim last, as it waits for
+    the others' liveliness), with each service's flags in the spec as separate processes get
+    them."""
+    commands = {
+        name: [*run.SERVICE_ENTRY, name, "--namespace", "x"] for name in run.SERVICE_MODULES
+    }
+    recording = RecordingProcesses()
+    run.start_services(recording, commands, run.RunConfig(SCENE, tmp_path, compose=compose))
+    assert recording.started == processes
+    spec = tmp_path / "compose.json"
+    if composed:
+        services = json.loads(spec.read_text())["services"]
+        assert list(services) == composed
+        assert services[composed[0]] == ["--namespace", "x"]
+    else:
+        assert not spec.exists()

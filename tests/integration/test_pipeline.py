@@ -65,6 +65,30 @@ def test_two_lockstep_runs_have_identical_pose_sequences(tmp_path, namespace) ->
     assert outs[0] == outs[1]
 
 
+def test_composed_services_drive_as_separate_processes_do(tmp_path, namespace) -> None:
+    """``--compose all`` and ``--compose controllers`` change where the services run, not what
+    they compute: in lockstep their poses equal those of one process per service, bit for bit,
+    up to the cap."""
+    cap_s = 8.0
+    traces = {}
+    for compose in (None, "all", "controllers"):
+        config = RunConfig(
+            "table_chair",
+            tmp_path / f"run_{compose}",
+            namespace=f"{namespace}_{compose}",
+            progress=False,
+            report=False,
+            max_sim_s=cap_s,
+            compose=compose,
+        )
+        run_scenario(config)
+        assert live_processes(config.namespace) == []
+        traces[compose] = [row for row in poses(config.out) if float(row[0]) <= cap_s]
+    assert len(traces[None]) == round(cap_s * 100) + 1
+    assert traces["all"] == traces[None]
+    assert traces["controllers"] == traces[None]
+
+
 REFERENCE_TRACE = Path(__file__).parents[1] / "data" / "table_chair_lockstep_25s_latency0.csv"
 # What the code before issue 12 did: no declared latency, the infinite floor.
 BEFORE_ISSUE_12 = ["sim.image_latency_ticks=0", "sim.scan_latency_ticks=0", "sim.floor_margin_m=0"]
