@@ -5,7 +5,8 @@ compare: nothing here passes or fails.
 
 Sections: each stage's pure algorithm; one sim tick; one Zenoh hop between two processes and the
 scan throughput; the real pipeline's scan→cmd_vel and image→cmd_vel latencies in realtime; the
-lockstep real-time factor with one process per service and composed; peak memory per process;
+lockstep real-time factor with one process per service, composed (every service, or the
+controllers beside the sim) and recording a bag; peak memory per process;
 and the wall time of the whole suite (``--no-suite`` to skip it: it takes minutes).
 """
 
@@ -81,6 +82,7 @@ TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the 
     "image_to_cmd_ms": "<= 10 p99",
     "lockstep_rtf": ">= 6 (issue 12)",
     "lockstep_rtf_composed": ">= 10 (issue 12)",
+    "lockstep_rtf_recording": "~ lockstep_rtf (issue 14: recording must not slow a run)",
     "lockstep_rtf_controllers_composed": ">= 10 (issue 12, either composition)",
     "scan_to_cmd_ms_controllers_composed": "<= 5 p99 (issue 12, either deployment)",
     "image_to_cmd_ms_controllers_composed": "<= 10 p99",
@@ -294,6 +296,7 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
         ),
         "lockstep": run("lockstep"),
         "lockstep_depth": run("lockstep_depth", overrides=["sim.depth_camera=true"]),
+        "lockstep_recording": run("lockstep_recording", record=True),
         "composed": run("composed", compose="all"),
         "composed_controllers": run("composed_controllers", compose="controllers"),
     }
@@ -316,8 +319,10 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
         "stage_latency_ms": {k: _drop_n(v) for k, v in latency.items()},
         "lockstep_rtf": lockstep["real_time_factor"],
         "lockstep_rtf_depth": runs["lockstep_depth"]["real_time_factor"],
+        "lockstep_rtf_recording": runs["lockstep_recording"]["real_time_factor"],
         "lockstep_rtf_composed": runs["composed"]["real_time_factor"],
         "lockstep_rtf_controllers_composed": runs["composed_controllers"]["real_time_factor"],
+        "same_outcome_recording": same_outcome("lockstep_recording"),
         "same_outcome_composed": same_outcome("composed"),
         "same_outcome_controllers_composed": same_outcome("composed_controllers"),
         "rss_mb": lockstep["rss_mb"],

@@ -44,6 +44,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "hz": ("deploy.inspect", "print the rate of a key"),
     "topics": ("deploy.inspect", "list every key with its message type and rate"),
     "pub": ("deploy.inspect", "publish a message on a key, once or at a rate"),
+    "record": ("deploy.bag", "record every key of a namespace into a rosbag2 MCAP bag"),
 }
 
 

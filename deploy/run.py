@@ -16,6 +16,7 @@ import argparse
 import json
 import logging
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -24,7 +25,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -54,9 +55,13 @@ from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import Scenario, ScenarioError, catalogue, load_scenario
 
+if TYPE_CHECKING:
+    from deploy.bag import BagRecorder
+
 log = logging.getLogger(__name__)
 
 RECORDER = "recorder"
+BAG_DIR = "bag"  # run --record: the bag's directory in the run's out
 START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
 STALL_TIMEOUT_S = 30.0  # no sim progress for this long (wall): the run is an error
 PROGRESS_PERIOD_S = 1.0
@@ -88,6 +93,7 @@ class RunConfig:
     report: bool = True
     max_sim_s: float | None = None  # end the run (as a timeout) sooner than the scenario's
     compose: str | None = None  # None, or which services share one process (COMPOSE_GROUPS)
+    record: bool = False  # every key into out/bag, a rosbag2 MCAP bag (deploy/bag.py)
     cancel: threading.Event | None = None  # set from another thread to stop the run
 
 
@@ -232,6 +238,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     previous = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main_thread else None
     with zenoh.open(router_config(connect)) as session:
         recorder = Recorder(session, config.namespace, on_change=wake.set)
+        bag = start_bag(session, config)
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
         dropped: dict[str, int] = {}
@@ -268,6 +275,9 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             token.undeclare()
             liveliness.close()
             recorder.close()
+            if bag is not None:
+                bag.close()
+                print(f"bag: {bag.bag.summary()}", file=sys.stderr)
             if in_main_thread:
                 signal.signal(signal.SIGTERM, previous)
     result = metrics(
@@ -291,6 +301,19 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
 
         write_report(config.out / "report.png", scenario, recorder.record, result, robot)
     return result
+
+
+def start_bag(session: zenoh.Session, config: RunConfig) -> BagRecorder | None:
+    """With ``config.record``, a bag of every key in ``out/bag`` (the last run's replaced, as
+    its metrics.json is), subscribed before any service starts, so it misses nothing."""
+    if not config.record:
+        return None
+    from deploy.bag import BagRecorder  # rosbags, imported only by runs that record
+
+    path = config.out / BAG_DIR
+    if path.exists():
+        shutil.rmtree(path)
+    return BagRecorder(session, config.namespace, path)
 
 
 class Pace:
@@ -425,6 +448,12 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         "but the sim, which keeps its own process (and its own core)",
     )
     parser.add_argument(
+        "--record",
+        action="store_true",
+        help=f"record every key into OUT/{BAG_DIR}, a rosbag2 bag with MCAP storage that "
+        "ros2 bag, Foxglove and Lichtblick open (docs/recording.md)",
+    )
+    parser.add_argument(
         "--max-sim-s",
         type=float,
         metavar="S",
@@ -498,6 +527,7 @@ def main(argv: Sequence[str], command: str = "run") -> int:
         args.overrides,
         max_sim_s=args.max_sim_s,
         compose=args.compose,
+        record=args.record,
     )
     try:
         result = run_scenario(config)
