@@ -16,6 +16,7 @@ A recording adds no publisher and no process to the pipeline: it only subscribes
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import queue
 import sys
@@ -23,6 +24,7 @@ import threading
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import zenoh
 from rosbags.rosbag2 import Writer
@@ -44,6 +46,7 @@ log = logging.getLogger(__name__)
 
 BAG_VERSION = 9  # rosbag2's metadata version of Jazzy and later
 RAW_PREFIX = "/reactive_nav/raw"
+RUN_CHANNEL = "/reactive_nav/run"  # std_msgs/msg/String: the run's settings as JSON (replay's)
 QUEUE_TIMEOUT_S = 0.2  # the writer thread's wait for a sample before it looks at stop
 EXACT_ROS2_FORM = (Image,)  # types whose ROS 2 form is every field of ours: no raw channel
 
@@ -87,10 +90,24 @@ class BagWriter:
             name = topic.suffix if topic is not None else key.removeprefix(self._prefix)
             self._put(f"{RAW_PREFIX}/{name}", None, stamp_ns, ros2.payload_cdr(key, payload))
 
-    def _put(self, channel: str, message_type: type | None, stamp_ns: int, data: bytes) -> None:
+    def write_run(self, run: dict[str, Any]) -> None:
+        """The settings of the run recorded (scenario file, profile, clock, settings), as JSON
+        at sim time 0 on :data:`RUN_CHANNEL`, so that a replay can start the same controllers."""
+        text = ros2.TYPESTORE.types["std_msgs/msg/String"](data=json.dumps(run))
+        data = bytes(ros2.TYPESTORE.serialize_cdr(text, "std_msgs/msg/String"))
+        self._put(RUN_CHANNEL, "std_msgs/msg/String", 0, data)
+
+    def _put(
+        self, channel: str, message_type: type | str | None, stamp_ns: int, data: bytes
+    ) -> None:
         connection = self._connections.get(channel)
         if connection is None:
-            ros_type = ros2.PAYLOAD_TYPE if message_type is None else ros2.ros2_type(message_type)
+            if message_type is None:
+                ros_type = ros2.PAYLOAD_TYPE
+            elif isinstance(message_type, str):
+                ros_type = message_type
+            else:
+                ros_type = ros2.ros2_type(message_type)
             connection = self._writer.add_connection(channel, ros_type, typestore=ros2.TYPESTORE)
             self._connections[channel] = connection
         self._writer.write(connection, stamp_ns, data)

@@ -238,7 +238,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     previous = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main_thread else None
     with zenoh.open(router_config(connect)) as session:
         recorder = Recorder(session, config.namespace, on_change=wake.set)
-        bag = start_bag(session, config)
+        bag = start_bag(session, config, scenario, overrides)
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
         dropped: dict[str, int] = {}
@@ -303,9 +303,12 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     return result
 
 
-def start_bag(session: zenoh.Session, config: RunConfig) -> BagRecorder | None:
+def start_bag(
+    session: zenoh.Session, config: RunConfig, scenario: Scenario, overrides: Sequence[str]
+) -> BagRecorder | None:
     """With ``config.record``, a bag of every key in ``out/bag`` (the last run's replaced, as
-    its metrics.json is), subscribed before any service starts, so it misses nothing."""
+    its metrics.json is), subscribed before any service starts, so it misses nothing; the run's
+    settings in it, for a replay."""
     if not config.record:
         return None
     from deploy.bag import BagRecorder  # rosbags, imported only by runs that record
@@ -313,7 +316,18 @@ def start_bag(session: zenoh.Session, config: RunConfig) -> BagRecorder | None:
     path = config.out / BAG_DIR
     if path.exists():
         shutil.rmtree(path)
-    return BagRecorder(session, config.namespace, path)
+    bag = BagRecorder(session, config.namespace, path)
+    bag.bag.write_run(
+        {
+            "scenario_name": scenario.name,
+            "scenario_toml": Path(scenario.source).read_text(),
+            "clock": config.clock,
+            "profile": config.profile,
+            "settings": list(overrides),
+            "namespace": config.namespace,
+        }
+    )
+    return bag
 
 
 class Pace:
