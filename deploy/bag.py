@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import zenoh
-from rosbags.rosbag2 import Writer
+from rosbags.rosbag2 import Reader, ReaderError, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
 from common import ros2
@@ -197,6 +197,8 @@ def parser(command: str = "record") -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str], command: str = "record") -> int:
+    if command == "bag":
+        return info_main(argv, command)
     args = parser(command).parse_args(argv)
     configure_logging(args.log_level, command)
     name_process(command, list(argv))
@@ -220,6 +222,41 @@ def main(argv: Sequence[str], command: str = "record") -> int:
         stop.wait(args.duration)
         recorder.close()
     print(recorder.bag.summary())
+    return 0
+
+
+def info(path: Path) -> str:
+    """What ``ros2 bag info`` says of a bag: its storage, duration, span and messages, then each
+    channel with its type and count."""
+    with Reader(path) as reader:
+        rows = sorted((c.topic, c.msgtype, c.msgcount) for c in reader.connections)
+        files = sorted(path.glob("*.mcap"))
+        lines = [
+            f"Files:             {', '.join(f.name for f in files)}",
+            f"Bag size:          {sum(f.stat().st_size for f in files) / 1e6:.1f} MB",
+            "Storage id:        mcap",
+            f"Duration:          {reader.duration / 1e9:.3f} s",
+            f"Start:             {reader.start_time / 1e9:.3f} s (sim time)",
+            f"End:               {reader.end_time / 1e9:.3f} s (sim time)",
+            f"Messages:          {reader.message_count}",
+            f"Topic information: {len(rows)} topics",
+        ]
+    width = max(len(topic) for topic, _, _ in rows)
+    type_width = max(len(msgtype) for _, msgtype, _ in rows)
+    lines += [f"  {t:<{width}}  {m:<{type_width}}  {n:>7}" for t, m, n in rows]
+    return "\n".join(lines)
+
+
+def info_main(argv: Sequence[str], command: str = "bag") -> int:
+    p = argparse.ArgumentParser(prog=f"reactive-nav {command}", description="what a bag holds")
+    p.add_argument("verb", choices=("info",))
+    p.add_argument("bag", type=Path, metavar="BAG")
+    args = p.parse_args(argv)
+    try:
+        print(info(args.bag))
+    except (OSError, ReaderError) as exc:
+        print(f"reactive-nav {command} info: {args.bag}: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -14,7 +14,7 @@ from rosbags.rosbag2 import Reader
 from common import ros2
 from common.messages import Clock, Header, Image, Int32, LaserScan, Time
 from common.topics import TOPICS
-from deploy.bag import RAW_PREFIX, BagWriter, topic_of_channel
+from deploy.bag import RAW_PREFIX, BagWriter, info, topic_of_channel
 
 NS = "robot1"
 
@@ -126,3 +126,13 @@ def test_mcaps_own_reader_sees_ros2_channels_with_schemas(bag: Path) -> None:
 def test_a_bag_is_never_overwritten(bag: Path) -> None:
     with pytest.raises(Exception, match="exists"):
         BagWriter(bag, NS)
+
+
+def test_info_says_what_the_bag_holds(bag: Path) -> None:
+    text = info(bag)
+    assert "Duration:          0.110 s" in text
+    lines = {
+        line.split()[0]: line.split()[1:] for line in text.splitlines() if line.startswith("  ")
+    }
+    assert lines["/clock"] == ["reactive_nav_msgs/msg/Clock", "12"]
+    assert lines["/xtion/rgb/image_raw"] == ["sensor_msgs/msg/Image", "4"]
