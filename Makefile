@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# the view's tests run the Foxglove WebSocket protocol's own client library under node
+FOXGLOVE_CLIENT := tests/foxglove_client
+NODE_STAMP := $(FOXGLOVE_CLIENT)/node_modules/.installed
 OUT    ?= out
 export MUJOCO_GL ?= egl
 
@@ -16,7 +19,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-test: setup
+$(NODE_STAMP): $(FOXGLOVE_CLIENT)/package-lock.json
+	npm ci --prefix $(FOXGLOVE_CLIENT) --no-audit --no-fund --loglevel=error
+	touch $(NODE_STAMP)
+
+test: setup $(NODE_STAMP)
 	$(PY) -m pytest -n 2 --dist loadgroup
 
 demo: setup
@@ -30,4 +37,4 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .hypothesis $(FOXGLOVE_CLIENT)/node_modules

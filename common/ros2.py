@@ -112,7 +112,7 @@ def _zero(base: str) -> Any:
     return 0.0 if base.startswith("float") else 0
 
 
-def _make(ros_type: str, **fields: Any) -> Any:
+def make(ros_type: str, **fields: Any) -> Any:
     return dataclasses.replace(blank(ros_type), **fields)
 
 
@@ -127,7 +127,7 @@ def _time_back(ros: Any) -> Time:
     return Time(int(ros.sec), int(ros.nanosec))
 
 
-def _header(header: Header) -> Any:
+def ros_header(header: Header) -> Any:
     return TYPESTORE.types["std_msgs/msg/Header"](
         stamp=_time(header.stamp), frame_id=header.frame_id
     )
@@ -164,9 +164,9 @@ class Conversion:
 
 
 def _laser_scan(m: LaserScan) -> Any:
-    return _make(
+    return make(
         "sensor_msgs/msg/LaserScan",
-        header=_header(m.header),
+        header=ros_header(m.header),
         angle_min=m.angle_min,
         angle_max=m.angle_max,
         angle_increment=m.angle_increment,
@@ -195,9 +195,9 @@ def _laser_scan_back(r: Any, _: Header) -> LaserScan:
 
 
 def _image(m: Image) -> Any:
-    return _make(
+    return make(
         "sensor_msgs/msg/Image",
-        header=_header(m.header),
+        header=ros_header(m.header),
         height=m.height,
         width=m.width,
         encoding=m.encoding,
@@ -220,9 +220,9 @@ def _image_back(r: Any, _: Header) -> Image:
 
 
 def _joint_state(m: JointState) -> Any:
-    return _make(
+    return make(
         "sensor_msgs/msg/JointState",
-        header=_header(m.header),
+        header=ros_header(m.header),
         name=list(m.name),
         position=np.asarray(m.position, np.float64),
         velocity=np.asarray(m.velocity, np.float64),
@@ -244,9 +244,9 @@ def _point_cloud(m: PointCloud) -> Any:
     """An unorganised sensor_msgs/PointCloud2 of float32 x, y, z (12 bytes a point)."""
     field = TYPESTORE.types["sensor_msgs/msg/PointField"]
     points = np.ascontiguousarray(m.points, "<f4").reshape(-1, 3)
-    return _make(
+    return make(
         "sensor_msgs/msg/PointCloud2",
-        header=_header(m.header),
+        header=ros_header(m.header),
         height=1,
         width=len(points),
         fields=[
@@ -285,12 +285,12 @@ def _twist_back(r: Any, header: Header) -> Twist:
 
 
 def _joint_trajectory(m: JointTrajectory) -> Any:
-    return _make(
+    return make(
         "trajectory_msgs/msg/JointTrajectory",
-        header=_header(m.header),
+        header=ros_header(m.header),
         joint_names=list(m.joint_names),
         points=[
-            _make(
+            make(
                 "trajectory_msgs/msg/JointTrajectoryPoint",
                 positions=np.asarray(p.positions, np.float64),
                 velocities=np.asarray(p.velocities, np.float64),
@@ -316,7 +316,7 @@ def _joint_trajectory_back(r: Any, _: Header) -> JointTrajectory:
 
 def _float32_multi_array(m: Float32MultiArray) -> Any:
     """std_msgs/Float32MultiArray: the data as float32, as the type says; no layout (1-D)."""
-    return _make("std_msgs/msg/Float32MultiArray", data=np.asarray(m.data, np.float32))
+    return make("std_msgs/msg/Float32MultiArray", data=np.asarray(m.data, np.float32))
 
 
 def _float32_multi_array_back(r: Any, header: Header) -> Float32MultiArray:
@@ -334,15 +334,15 @@ def _int32_back(r: Any, header: Header) -> Int32:
 def _marker(m: Marker) -> Any:
     """visualization_msgs/Marker at ``position`` with the identity orientation; the colour is
     float32 RGBA, as std_msgs/ColorRGBA is."""
-    pose = _make(
+    pose = make(
         "geometry_msgs/msg/Pose",
         position=_vector(m.position, "geometry_msgs/msg/Point"),
         orientation=TYPESTORE.types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
     )
     r, g, b, a = m.color
-    return _make(
+    return make(
         "visualization_msgs/msg/Marker",
-        header=_header(m.header),
+        header=ros_header(m.header),
         ns=m.ns,
         id=m.id,
         type=m.type,
@@ -377,13 +377,13 @@ def _ours(message_type: type[Message]) -> Conversion:
         for name, kind in kinds.items():
             value = getattr(m, name)
             if kind == "Header":
-                value = _header(value)
+                value = ros_header(value)
             elif kind == "Time":
                 value = _time(value)
             elif kind == "list[float]":
                 value = np.asarray(value, np.float64)
             values[name] = value
-        return _make(ros_type, **values)
+        return make(ros_type, **values)
 
     def from_ros(r: Any, _: Header) -> Message:
         values = {}

@@ -46,6 +46,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "pub": ("deploy.inspect", "publish a message on a key, once or at a rate"),
     "record": ("deploy.bag", "record every key of a namespace into a rosbag2 MCAP bag"),
     "bag": ("deploy.bag", "bag info BAG: a bag's duration, channels, types and counts"),
+    "view": ("deploy.view", "a live Foxglove WebSocket view of a namespace (ws://HOST:8765)"),
     "replay": ("deploy.replay", "the controllers on a recorded run's sensor data (--check)"),
 }
 
