@@ -88,6 +88,11 @@ class Heard:
         with self.changed:
             return self.changed.wait_for(lambda: condition(self.messages), WAIT_S)
 
+    def forget(self, topic: str) -> None:
+        """Drop what was heard of ``topic`` so far: a condition then holds on what comes next."""
+        with self.changed:
+            self.messages[topic] = []
+
 
 @dataclass
 class Mixer:
@@ -251,5 +256,8 @@ def test_realtime_staleness_counts_the_wall_time_since_arrival(mixer) -> None:
     stamp_ns = NS_PER_S
     publish_tick(m, stamp_ns)
     assert m.heard.until(status_at(stamp_ns, lambda c: c != "stale"))
+    # A status of this stamp from before the inputs arrived may be stale already: only what
+    # the mixer says after the wall clock has moved on counts.
+    m.heard.forget("mix_status")
     m.node.monotonic.now_s += 10 * INPUT_TIMEOUT_S  # the newest input arrived this long ago
     assert m.heard.until(status_at(stamp_ns, lambda c: c == "stale")), "never judged stale"
