@@ -371,6 +371,11 @@ class Node:
 
         self._declared.append(self.session.declare_subscriber(key, on_sample))
 
+    def post(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the dispatch thread, after what is queued (from any thread: a
+        subscriber of keys that are not this system's, such as a ROS 2 robot's)."""
+        self._events.put(fn)
+
     def deliver(self, topic: str, msg: Message) -> None:
         """Handle ``msg`` of ``topic`` at once on the calling thread, as if it had arrived now:
         for tests and replays, with the node not spinning (or from its dispatch thread)."""
@@ -465,6 +470,11 @@ class Node:
                 self.failures.fail(f"{trigger.name} (fallback)", fallback_exc)
 
     # life
+
+    def set_info(self, **entries: Any) -> None:
+        """Add entries to what :meth:`info` answers (a service's own: the keys it uses that are
+        not this system's, say)."""
+        self._info.update(entries)
 
     def info(self) -> dict[str, Any]:
         return {

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 import typing
 from collections.abc import Iterable, Mapping
@@ -70,6 +71,26 @@ class OneOf:
     def problem(self, value: str) -> str | None:
         return None if value in self.values else f"expected one of {', '.join(self.values)}"
 
+
+@dataclass(frozen=True)
+class Matches:
+    """The strings a parameter may take, by a regular expression that the whole must match;
+    ``what`` says in words what they are (the error names it)."""
+
+    pattern: str
+    what: str
+
+    def problem(self, value: str) -> str | None:
+        return None if re.fullmatch(self.pattern, value) else f"expected {self.what}"
+
+
+# A ROS name: "/"-separated tokens of letters, digits and '_' (a namespace may be "" or "/")
+RosName = Annotated[
+    str, Matches(r"/?([A-Za-z_][A-Za-z0-9_]*)(/[A-Za-z_][A-Za-z0-9_]*)*", "a ROS name")
+]
+RosNamespace = Annotated[
+    str, Matches(r"/?|/?([A-Za-z_][A-Za-z0-9_]*)(/[A-Za-z_][A-Za-z0-9_]*)*", "a ROS namespace")
+]
 
 Positive = Annotated[float, Range(gt=0)]
 NonNegative = Annotated[float, Range(ge=0)]
@@ -180,10 +201,10 @@ def replace(params: T, **changes: Any) -> T:
 def rules_of_type(tp: Any) -> list[Range | OneOf]:
     """What an ``Annotated`` type declares its values may be (none for a plain type)."""
     declared = typing.get_args(tp)[1:] if typing.get_origin(tp) is Annotated else ()
-    return [r for r in declared if isinstance(r, Range | OneOf)]
+    return [r for r in declared if isinstance(r, Range | OneOf | Matches)]
 
 
-def rules(cls: type) -> dict[str, Range | OneOf | None]:
+def rules(cls: type) -> dict[str, Range | OneOf | Matches | None]:
     """Each field of a parameters class and what it declares it may take (None: nothing)."""
     hints = typing.get_type_hints(cls, include_extras=True)
     return {f.name: next(iter(rules_of_type(hints[f.name])), None) for f in dataclasses.fields(cls)}
@@ -205,6 +226,7 @@ __all__ = [
     "Degrees",
     "Finite",
     "Fraction",
+    "Matches",
     "NonNegative",
     "NonNegativeInt",
     "OneOf",
@@ -212,6 +234,8 @@ __all__ = [
     "Positive",
     "PositiveInt",
     "Range",
+    "RosName",
+    "RosNamespace",
     "as_dict",
     "load",
     "parse_override",

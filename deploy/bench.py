@@ -31,7 +31,7 @@ import zenoh
 from common import params
 from common.camera import corners_to_features
 from common.liveliness import Liveliness
-from common.messages import Header, Image, LaserScan, Twist
+from common.messages import NS_PER_S, Header, Image, LaserScan, Twist
 from common.odometry import Odometry
 from common.robot import load_robot
 from common.topics import liveliness_key
@@ -80,6 +80,8 @@ TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the 
     "detector_ms": "<= 5 median",
     "scan_to_cmd_ms": "<= 5 p99 (issue 12)",
     "image_to_cmd_ms": "<= 10 p99",
+    "gateway_scan_ms": "<= 1 median (issue 15)",
+    "gateway_image_ms": "<= 1 median (issue 15)",
     "lockstep_rtf": ">= 6 (issue 12)",
     "lockstep_rtf_composed": ">= 10 (issue 12)",
     "lockstep_rtf_recording": "~ lockstep_rtf (issue 14: recording must not slow a run)",
@@ -142,6 +144,38 @@ def bench_detector() -> dict[str, dict[str, float]]:
     return {
         "tracking": timed(lambda: once(previous), 300),
         "full_frame": timed(lambda: once(None), 300),
+    }
+
+
+def bench_gateway() -> dict[str, dict[str, float]]:
+    """ros2_gateway's work per message (issue 15): a robot's CDR to our msgpack for a scan and
+    an image, our command to CDR; the hop itself is the same as any other."""
+    from common import ros2  # rosbags: only here
+
+    robot = load_robot()
+    header = Header.at(NS_PER_S, "base_laser_link")
+    scan = LaserScan(
+        header,
+        robot.laser_angle_min_rad,
+        robot.laser_angle_max_rad,
+        robot.laser_angle_increment_rad,
+        0.0,
+        1 / robot.laser_rate_hz,
+        robot.laser_range_min_m,
+        robot.laser_range_max_m,
+        np.random.default_rng(0).uniform(0.5, 5, robot.laser_beams).astype(np.float32),
+        np.zeros(0, np.float32),
+    )
+    pixels = np.random.default_rng(0).integers(
+        0, 255, (robot.camera_height_px, robot.camera_width_px, 3), np.uint8
+    )
+    image = Image.from_array(header, pixels)
+    scan_cdr, image_cdr = ros2.serialize(scan), ros2.serialize(image)
+    twist = Twist.planar(header, 0.3, 0.1)
+    return {
+        "gateway_scan_ms": timed(lambda: ros2.deserialize(scan_cdr, LaserScan).encode()),
+        "gateway_image_ms": timed(lambda: ros2.deserialize(image_cdr, Image).encode()),
+        "gateway_cmd_vel_ms": timed(lambda: ros2.serialize(Twist.decode(twist.encode()))),
     }
 
 
@@ -412,6 +446,7 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
     figures["detector_ms"] = detector["tracking"]
     figures["detector_full_frame_ms"] = detector["full_frame"]
     figures.update(bench_laws())
+    figures.update(bench_gateway())
     figures["sim_tick_ms"] = {k: round(v, 3) for k, v in bench_tick().items()}
     figures.update(bench_hops())
     with tempfile.TemporaryDirectory(prefix="reactive-nav-bench-") as tmp:

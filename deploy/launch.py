@@ -26,7 +26,7 @@ from typing import IO, Any
 import zenoh
 
 from common.params import ParamError, parse_override
-from deploy.services import CONTROLLERS, SERVICE_MODULES, service
+from deploy.services import CONTROLLERS, OPTIONAL_MODULES, SERVICE_MODULES, service
 
 log = logging.getLogger(__name__)
 
@@ -112,13 +112,13 @@ def service_command(
 
 def split_overrides(overrides: Sequence[str]) -> dict[str, list[str]]:
     """``SERVICE.NAME=VALUE`` → {SERVICE: [NAME=VALUE]}; ValueError names a bad one."""
-    by_service: dict[str, list[str]] = {name: [] for name in SERVICE_MODULES}
+    by_service: dict[str, list[str]] = {name: [] for name in (*SERVICE_MODULES, *OPTIONAL_MODULES)}
     for item in overrides:
         service, dot, rest = item.partition(".")
         if not dot or service not in by_service or "=" not in rest:
             raise ValueError(
                 f"--set {item!r}: expected SERVICE.NAME=VALUE with SERVICE one of "
-                f"{', '.join(SERVICE_MODULES)}"
+                f"{', '.join(by_service)}"
             )
         by_service[service].append(rest)
     return by_service
@@ -166,7 +166,8 @@ def pipeline_flags(
     controllers, the spiral's overrides for the mixer (it reads the spiral's α*), and for the sim
     its scenario and the services (the controllers and ``awaits``) its clock waits for."""
     extra = {
-        name: ["--target", scenario_file] if takes_target(name) else [] for name in SERVICE_MODULES
+        name: ["--target", scenario_file] if takes_target(name) else []
+        for name in (*SERVICE_MODULES, *OPTIONAL_MODULES)
     }
     extra["mixer"] += [arg for o in overrides.get("spiral", ()) for arg in ("--spiral-set", o)]
     extra["sim"] += ["--scenario", scenario_file, "--await", *CONTROLLERS, *awaits]

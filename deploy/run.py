@@ -34,6 +34,7 @@ from common.liveliness import Liveliness
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
 from common.robot import Robot, load_robot
+from common.ros2_wire import MODES as ROS2_MODES
 from common.topics import DEFAULT_NAMESPACE, check_namespace, info_key, liveliness_key
 from deploy.launch import (
     COMPOSE_ENTRY,
@@ -62,6 +63,7 @@ log = logging.getLogger(__name__)
 
 RECORDER = "recorder"
 BAG_DIR = "bag"  # run --record: the bag's directory in the run's out
+ROS2_GATEWAY = "ros2_gateway"
 START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
 STALL_TIMEOUT_S = 30.0  # no sim progress for this long (wall): the run is an error
 PROGRESS_PERIOD_S = 1.0
@@ -94,6 +96,7 @@ class RunConfig:
     max_sim_s: float | None = None  # end the run (as a timeout) sooner than the scenario's
     compose: str | None = None  # None, or which services share one process (COMPOSE_GROUPS)
     record: bool = False  # every key into out/bag, a rosbag2 MCAP bag (deploy/bag.py)
+    ros2: str | None = None  # the sim as a ROS 2 robot in this mode, behind ros2_gateway
     cancel: threading.Event | None = None  # set from another thread to stop the run
 
 
@@ -111,13 +114,16 @@ def settings(criterion: str | None, overrides: Sequence[str]) -> list[str]:
 
 
 def checked_settings(
-    criterion: str | None, overrides: Sequence[str], profile: str
+    criterion: str | None,
+    overrides: Sequence[str],
+    profile: str,
+    services: Sequence[str] = tuple(SERVICE_MODULES),
 ) -> tuple[list[str], str]:
     """A run's settings (:func:`settings`) and the criterion the mixer will run with, every
     service's parameters loaded with them first, so that a bad one is refused before anything
     starts (ValueError; a ParamError names the service and the parameter)."""
     resolved = settings(criterion, overrides)
-    loaded = check_parameters(resolved, profile)
+    loaded = check_parameters(resolved, profile, services)
     return resolved, loaded["mixer"].criterion
 
 
@@ -129,12 +135,27 @@ def checked_scenario(name_or_file: str, robot: Robot) -> Scenario:
     return scenario
 
 
+def run_services(config: RunConfig) -> tuple[str, ...]:
+    """The services a run starts: the pipeline's, and the gateway with ``ros2``."""
+    return (*SERVICE_MODULES, *((ROS2_GATEWAY,) if config.ros2 else ()))
+
+
+def ros2_settings(config: RunConfig) -> list[str]:
+    """``run --ros2 MODE``: the sim a ROS 2 robot in that mode, the gateway in the same."""
+    if config.ros2 is None:
+        return []
+    if config.ros2 not in ROS2_MODES:
+        raise ValueError(f"--ros2 {config.ros2!r}: expected one of {', '.join(ROS2_MODES)}")
+    return [f"sim.ros2={config.ros2}", f"{ROS2_GATEWAY}.mode={config.ros2}"]
+
+
 def service_commands(
     config: RunConfig, scenario_file: str, connect: str, overrides: Sequence[str]
 ) -> dict[str, list[str]]:
     """Each service's command line, with the run's settings ``overrides`` (:func:`settings`)."""
     by_service = split_overrides(overrides)
-    extra = pipeline_flags(scenario_file, by_service, awaits=(RECORDER,))
+    awaits = (RECORDER, ROS2_GATEWAY) if config.ros2 else (RECORDER,)
+    extra = pipeline_flags(scenario_file, by_service, awaits=awaits)
     return {
         name: service_command(
             name,
@@ -146,7 +167,7 @@ def service_commands(
             extra[name],
             parent_pid=os.getpid(),  # they exit with this process, however it ends
         )
-        for name in SERVICE_MODULES
+        for name in run_services(config)
     }
 
 
@@ -225,7 +246,12 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     robot = load_robot()
     scenario = checked_scenario(config.scenario, robot)
     check_namespace(config.namespace)
-    overrides, criterion = checked_settings(config.criterion, config.overrides, config.profile)
+    overrides, criterion = checked_settings(
+        config.criterion,
+        [*ros2_settings(config), *config.overrides],
+        config.profile,
+        run_services(config),
+    )
     config.out.mkdir(parents=True, exist_ok=True)
     connect = endpoint(config.port or free_port())
     commands = service_commands(config, scenario.source, connect, overrides)
@@ -247,7 +273,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         try:
             start_services(processes, commands, config)
             missing = liveliness.wait_for(
-                SERVICE_MODULES, START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
+                run_services(config), START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
             )
             raise_if_exited(processes)
             if missing:
@@ -462,6 +488,12 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         "but the sim, which keeps its own process (and its own core)",
     )
     parser.add_argument(
+        "--ros2",
+        choices=ROS2_MODES,
+        help="the sim as a ROS 2 robot (rmw_zenoh, or zenoh-bridge-ros2dds' layout) and "
+        "ros2_gateway between it and the services (docs/ros2.md)",
+    )
+    parser.add_argument(
         "--record",
         action="store_true",
         help=f"record every key into OUT/{BAG_DIR}, a rosbag2 bag with MCAP storage that "
@@ -542,6 +574,7 @@ def main(argv: Sequence[str], command: str = "run") -> int:
         max_sim_s=args.max_sim_s,
         compose=args.compose,
         record=args.record,
+        ros2=args.ros2,
     )
     try:
         result = run_scenario(config)

@@ -19,17 +19,21 @@ SERVICE_MODULES = {
     "sim": "sim_bridge.node",
 }
 CONTROLLERS = ("detector", "laser_processing", "spiral", "ibvs", "mixer")
+# Services a run starts only when asked (run --ros2: the gateway to a ROS 2 robot's topics).
+OPTIONAL_MODULES = {"ros2_gateway": "services.ros2_gateway.node"}
 
 
 def service(name: str) -> Service:
-    if name not in SERVICE_MODULES:
-        raise KeyError(f"unknown service {name!r}: expected one of {', '.join(SERVICE_MODULES)}")
-    return importlib.import_module(SERVICE_MODULES[name]).SERVICE
+    modules = {**SERVICE_MODULES, **OPTIONAL_MODULES}
+    if name not in modules:
+        raise KeyError(f"unknown service {name!r}: expected one of {', '.join(modules)}")
+    return importlib.import_module(modules[name]).SERVICE
 
 
 def main(argv: Sequence[str], command: str = "service") -> int:
     if not argv or argv[0] in ("-h", "--help"):
-        print(f"usage: reactive-nav {command} NAME [flags]\nservices: {', '.join(SERVICE_MODULES)}")
+        names = ", ".join([*SERVICE_MODULES, *OPTIONAL_MODULES])
+        print(f"usage: reactive-nav {command} NAME [flags]\nservices: {names}")
         return 0 if argv else 2
     try:
         chosen = service(argv[0])

@@ -27,9 +27,10 @@ from collections.abc import Callable
 
 from common.liveliness import Liveliness
 from common.lockstep import holdup
-from common.messages import JointTrajectory, Twist
+from common.messages import JointTrajectory, Message, Twist
 from common.node import Node, Service, query_infos, run_service
 from common.robot import load_robot
+from common.ros2_wire import ROBOT_TOPICS
 from sim_bridge.params import PARAMS_FILE, SimParams
 from sim_bridge.render import RenderWorker
 from sim_bridge.rooms import check_placement
@@ -38,6 +39,7 @@ from sim_bridge.sim import Simulation, Tick
 
 log = logging.getLogger(__name__)
 
+ROS2_NODE_NAME = "tiago_sim"  # the sim as a ROS 2 robot: its node, as `ros2 node list` shows it
 MISSES_IN_A_ROW_LIMIT = 50  # lockstep: deadlines missed in a row that end the run (a stalled stage)
 INFO_TIMEOUT_S = 2.0  # to wait for the services' info replies
 
@@ -60,6 +62,7 @@ class Commands:
     def __init__(self) -> None:
         self.cmd_vel_ns = -1
         self.head_ns = -1
+        self.twists = 0  # Twists taken (a ROS 2 robot's: they carry no stamp)
 
     def arrived_for(self, tick_ns: int) -> Callable[[], bool]:
         return lambda: self.cmd_vel_ns >= tick_ns and self.head_ns >= tick_ns
@@ -85,21 +88,23 @@ def build(
         scenario, robot, params, depth=params.depth_camera, defer_render=params.render_worker
     )
     commands = Commands()
-    out = {
-        "clock": node.publisher("clock"),
-        "scan": node.publisher("scan"),
+    out: dict[str, Callable[[Message], None]] = {
+        "clock": node.publisher("clock").put,
+        "scan": node.publisher("scan").put,
         # Realtime: a late frame is worth less than the next one; lockstep loses nothing.
-        "image": node.publisher("image", drop_when_congested=not node.lockstep),
-        "joint_states": node.publisher("joint_states"),
-        "truth": node.publisher("truth"),
+        "image": node.publisher("image", drop_when_congested=not node.lockstep).put,
+        "joint_states": node.publisher("joint_states").put,
+        "truth": node.publisher("truth").put,
     }
     if params.depth_camera:
-        out["depth"] = node.publisher("depth", drop_when_congested=not node.lockstep)
+        out["depth"] = node.publisher("depth", drop_when_congested=not node.lockstep).put
+    robot_link = Ros2Robot(node, params, out) if params.ros2 != "off" else None
+    period_ns = round(params.control_period_s * 1e9)
     worker = (
         RenderWorker(
             sim.model,
             robot,
-            lambda kind, image: out[kind].put(image),
+            lambda kind, image: out[kind](image),
             depth=params.depth_camera,
             slots=params.render_slots,
             drop_when_busy=not node.lockstep,
@@ -110,7 +115,11 @@ def build(
 
     def on_cmd_vel(msg: Twist) -> None:
         sim.set_cmd_vel(msg.linear.x, msg.angular.z)
-        commands.cmd_vel_ns = msg.header.stamp.ns
+        if robot_link is None:
+            commands.cmd_vel_ns = msg.header.stamp.ns
+        else:  # a ROS 2 Twist has no stamp; the mixer sends one a tick, from tick 0
+            commands.cmd_vel_ns = commands.twists * period_ns
+            commands.twists += 1
 
     def on_head(msg: JointTrajectory) -> None:
         try:
@@ -124,17 +133,17 @@ def build(
         commands.head_ns = msg.header.stamp.ns
 
     def publish(tick: Tick) -> None:
-        out["clock"].put(tick.clock)  # first: the reference of every stage's latency
+        out["clock"](tick.clock)  # first: the reference of every stage's latency
         if tick.scan is not None:
-            out["scan"].put(tick.scan)
+            out["scan"](tick.scan)
         if tick.image is not None:
-            out["image"].put(tick.image)
+            out["image"](tick.image)
         if tick.depth is not None:
-            out["depth"].put(tick.depth)
+            out["depth"](tick.depth)
         if tick.frame is not None and worker is not None:
             worker.capture(sim.data, tick.frame)
-        out["joint_states"].put(tick.joint_states)
-        out["truth"].put(tick.truth)
+        out["joint_states"](tick.joint_states)
+        out["truth"](tick.truth)
 
     def stalled(waiting: list[str], publishers: dict[str, str]) -> str:
         """Why lockstep stalled, naming the stage that holds the ticks up."""
@@ -191,11 +200,42 @@ def build(
         finally:
             if worker is not None:
                 worker.close()
+            if robot_link is not None:
+                robot_link.close()
             sim.close()
 
-    node.on("cmd_vel", on_cmd_vel)
-    node.on("head_command", on_head)
+    if robot_link is None:
+        node.on("cmd_vel", on_cmd_vel)
+        node.on("head_command", on_head)
+    else:
+        handlers = {"cmd_vel": on_cmd_vel, "head_command": on_head}
+        robot_link.on_command = lambda name, msg: node.post(lambda: handlers[name](msg))
     return loop
+
+
+class Ros2Robot:
+    """The sim's robot topics as a ROS 2 robot's (``ros2``): its sensors put on ``out`` in
+    place of our keys, its commands taken from the robot's keys (``on_command``)."""
+
+    def __init__(self, node: Node, params: SimParams, out: dict[str, Callable[[Message], None]]):
+        from common.ros2_link import RobotLink  # rosbags' typestores: only for a ROS 2 robot
+
+        self.on_command: Callable[[str, Message], None] = lambda name, msg: None
+        sensors = [t for t in ROBOT_TOPICS if t.from_robot]
+        self.link = RobotLink(
+            node.session,
+            params.ros2_layout,
+            ROS2_NODE_NAME,
+            publishes=sensors,
+            subscribes=[t for t in ROBOT_TOPICS if not t.from_robot],
+            received=lambda topic, msg: self.on_command(topic.name, msg),
+            malformed=lambda key, exc: node.post(lambda: node.drops.drop(key, exc)),
+        )
+        for topic in sensors:
+            out[topic.name] = lambda msg, name=topic.name: self.link.put(name, msg)
+
+    def close(self) -> None:
+        self.link.close()
 
 
 SERVICE = Service("sim", __doc__, SimParams, PARAMS_FILE, build, add_args)

@@ -5,10 +5,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 from common import params
 from common.params import NonNegative, NonNegativeInt, Positive, PositiveInt
+from common.ros2_wire import DISTRIBUTIONS as ROS2_DISTRIBUTIONS
+from common.ros2_wire import MODES as ROS2_MODES
+from common.ros2_wire import Layout
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
 
@@ -49,6 +52,22 @@ class SimParams:
     image_latency_ticks: NonNegativeInt
     scan_latency_ticks: NonNegativeInt
     await_timeout_s: Positive
+    ros2: Annotated[str, params.OneOf(("off", *ROS2_MODES))]
+    ros2_distribution: Annotated[str, params.OneOf(ROS2_DISTRIBUTIONS)]
+    ros2_domain_id: NonNegativeInt
+    ros2_namespace: params.RosNamespace
+    ros2_bridge_prefix: params.RosName
+
+    @property
+    def ros2_layout(self) -> Layout:
+        """Where the sim, as a ROS 2 robot, puts its topics (``ros2`` not "off")."""
+        return Layout(
+            self.ros2,
+            self.ros2_domain_id,
+            self.ros2_namespace,
+            self.ros2_bridge_prefix,
+            self.ros2_distribution,
+        )
 
     def check(self) -> None:
         if len(self.head_size_m) != 3:

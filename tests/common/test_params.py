@@ -18,6 +18,8 @@ from services.laser_processing.processing import PARAMS_FILE as LASER_FILE
 from services.laser_processing.processing import LaserParams
 from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
 from services.mixer.criteria import MixerParams
+from services.ros2_gateway.gateway import PARAMS_FILE as GATEWAY_FILE
+from services.ros2_gateway.gateway import GatewayParams
 from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
 from services.spiral.law import SpiralParams
 from sim_bridge.params import PARAMS_FILE as SIM_FILE
@@ -31,6 +33,7 @@ SHIPPED = [
     (IbvsParams, IBVS_FILE),
     (MixerParams, MIXER_FILE),
     (SpiralParams, SPIRAL_FILE),
+    (GatewayParams, GATEWAY_FILE),
 ]
 EVERY_CLASS = [
     *SHIPPED,
@@ -120,7 +123,7 @@ def test_every_parameter_declares_what_values_make_sense() -> None:
             base = typing.get_args(tp)[0] if typing.get_origin(tp) is typing.Annotated else tp
             if base is bool or name.endswith("_joint"):
                 continue
-            expected = params.OneOf if base is str else params.Range
+            expected = (params.OneOf, params.Matches) if base is str else params.Range
             if not isinstance(rule, expected):
                 undeclared.append(f"{cls.__name__}.{name}")
     assert undeclared == []
