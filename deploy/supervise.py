@@ -44,7 +44,7 @@ from deploy.launch import (
     split_overrides,
 )
 from deploy.router import CONFIG_DIR, ROUTER_CONFIG
-from deploy.services import CONTROLLERS, SERVICE_MODULES
+from deploy.services import CONTROLLERS, OPTIONAL_MODULES, SERVICE_MODULES
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import ScenarioError, load_scenario, resolve
 
@@ -243,7 +243,7 @@ def program_commands(deployment: Deployment) -> dict[str, list[str]]:
             "--listen",
             deployment.router_listen,
         ]
-    for name in SERVICE_MODULES:
+    for name in (*SERVICE_MODULES, *OPTIONAL_MODULES):
         if name in deployment.services:
             commands[name] = service_command(
                 name,
@@ -474,10 +474,12 @@ def up_parser(command: str) -> argparse.ArgumentParser:
     parser.add_argument(
         "--services",
         nargs="+",
-        choices=SERVICE_MODULES,
+        choices=[*SERVICE_MODULES, *OPTIONAL_MODULES],
         default=list(SERVICE_MODULES),
         metavar="NAME",
-        help=f"the services to run here (default all: {' '.join(SERVICE_MODULES)})",
+        help=f"the services to run here (default all: {' '.join(SERVICE_MODULES)}; also "
+        f"{', '.join(OPTIONAL_MODULES)}: to drive a ROS 2 robot, the controllers and "
+        "ros2_gateway without the sim, docs/ros2.md)",
     )
     parser.add_argument(
         "--set",
@@ -506,7 +508,7 @@ def main_up(argv: Sequence[str], command: str) -> int:
             args.port,
             args.host,
             args.connect,
-            tuple(n for n in SERVICE_MODULES if n in args.services),
+            tuple(n for n in (*SERVICE_MODULES, *OPTIONAL_MODULES) if n in args.services),
             tuple(args.overrides),
         )
         check_parameters(deployment.overrides, deployment.profile, deployment.services)
