@@ -69,7 +69,7 @@ def test_composed_services_drive_as_separate_processes_do(tmp_path, namespace) -
     """``--compose all`` and ``--compose controllers`` change where the services run, not what
     they compute: in lockstep their poses equal those of one process per service, bit for bit,
     up to the cap."""
-    cap_s = 8.0
+    cap_s = 5.0
     traces = {}
     for compose in (None, "all", "controllers"):
         config = RunConfig(

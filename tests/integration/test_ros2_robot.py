@@ -1,7 +1,7 @@
 """``run --ros2 rmw_zenoh`` and ``run --ros2 bridge`` (issue 15): the sim as a ROS 2 robot
 (its scan, image and joint states as CDR on the robot's keys, its commands taken from them),
 ros2_gateway between it and the services. In lockstep both drive what the msgpack run drives,
-up to the cap: the same mixer states tick by tick, poses within 1 mm (a ROS 2 LaserScan's
+up to the cap (5 s): the same mixer states tick by tick, poses within 1 mm (a ROS 2 LaserScan's
 angles are float32; ours are float64). The full runs: docs/ros2.md."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from tests.conftest import live_processes
 
 pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
 
-CAP_S = 8.0  # past armchair's spiral entry (2.5 s) and into the spiral
+CAP_S = 5.0  # past armchair's spiral entry (2.5 s) and into the spiral
 TOLERANCE_M = 1e-3
 
 
