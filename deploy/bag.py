@@ -2,7 +2,9 @@
 (docs/recording.md), which ``ros2 bag info``/``play``, Foxglove and Lichtblick open.
 
 Each key is a channel of its ROS 2 type under its ROS topic name (``NS/scan_raw`` on
-``/scan_raw``, sensor_msgs/msg/LaserScan, CDR with its ``ros2msg`` schema; common/ros2.py).
+``/scan_raw``, sensor_msgs/msg/LaserScan, CDR with its ``ros2msg`` schema; common/ros2.py),
+and the scene the live view shows is kept too: ``/tf``, ``/path``, ``/markers``
+(common/ros2_scene.py), so that Foxglove plays a bag back as it shows the robot live.
 Beside it, on ``/reactive_nav/raw/<topic>``, the sample's exact msgpack payload
 (reactive_nav_msgs/msg/Payload), for exact replay. Images are the exception: their ROS 2 form
 holds every field of ours byte for byte, so an image is kept once (30 of them a second would
@@ -40,6 +42,8 @@ from common.node import (
     stop_with_parent,
     zenoh_config,
 )
+from common.robot import load_robot
+from common.ros2_scene import DERIVED, Scene
 from common.topics import DEFAULT_NAMESPACE, TOPICS, Topic, check_namespace
 
 log = logging.getLogger(__name__)
@@ -67,6 +71,7 @@ class BagWriter:
         self._topics = {topic.key(namespace): topic for topic in TOPICS.values()}
         self._prefix = f"{namespace}/"
         self._clock_ns = 0
+        self._scene = Scene(load_robot())  # /tf, /path and /markers, as the live view has them
         self.counts: Counter[str] = Counter()  # channel -> messages
         self.malformed: Counter[str] = Counter()  # key -> payloads no decoder took
         self.first_ns: int | None = None
@@ -86,6 +91,9 @@ class BagWriter:
             self._clock_ns = stamp_ns
         if message is not None:
             self._put(f"/{topic.suffix}", topic.type, stamp_ns, ros2.serialize(message))
+            for channel, ros_message in self._scene.update(topic.name, message):
+                data = bytes(ros2.TYPESTORE.serialize_cdr(ros_message, DERIVED[channel]))
+                self._put(channel, DERIVED[channel], stamp_ns, data)
         if message is None or not isinstance(message, EXACT_ROS2_FORM):
             name = topic.suffix if topic is not None else key.removeprefix(self._prefix)
             self._put(f"{RAW_PREFIX}/{name}", None, stamp_ns, ros2.payload_cdr(key, payload))

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 import threading
 from collections.abc import Sequence
@@ -34,17 +33,14 @@ import zenoh
 from common import ros2
 from common.goal import load_target
 from common.messages import (
-    Header,
     Image,
-    Marker,
     Message,
     MessageError,
-    PointCloud,
-    SimTruth,
     TagDetection,
 )
 from common.node import add_connection_args, configure_logging, install_stop_handlers
 from common.robot import Robot, load_robot
+from common.ros2_scene import DERIVED, Scene
 from common.topics import DEFAULT_NAMESPACE, TOPICS, check_namespace
 from deploy.inspect import session_config
 from sim_bridge.scenario import resolve
@@ -54,126 +50,19 @@ log = logging.getLogger(__name__)
 DEFAULT_PORT = 8765
 JPEG_QUALITY = 80
 TAG_WAIT_S = 0.1  # an image waits this long (wall) for its detection before it is drawn without
-PATH_EVERY_S = 0.1  # one pose of the path per this much sim time
-WORLD_FRAME = "odom"
-BASE_FOOTPRINT = "base_footprint"
-BASE_LINK = "base_link"
-LASER_FRAME = "base_laser_link"
-CAMERA_FRAME = "xtion_rgb_optical_frame"
-CENTRE_MARKERS = ("viz_oc", "viz_ob", "viz_op", "viz_os")
 LAYOUT = Path(__file__).with_name("foxglove_layout.json")
 COMPRESSED_IMAGE = f"/{TOPICS['image'].suffix}/compressed"
 # the channels of a view: each key's but the raw image's, then what the view makes
 CHANNELS = {
     **{f"/{t.suffix}": ros2.ros2_type(t.type) for name, t in TOPICS.items() if name != "image"},
     COMPRESSED_IMAGE: "sensor_msgs/msg/CompressedImage",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/path": "nav_msgs/msg/Path",
-    "/markers": "visualization_msgs/msg/MarkerArray",
+    **DERIVED,
 }
-OPTICAL_IN_BODY = (-0.5, 0.5, -0.5, 0.5)  # x, y, z, w: z ahead, x right, y down (REP 103)
 CORNER_COLOUR = (0, 200, 0)  # BGR
 DESIRED_COLOUR = (0, 0, 230)
 
 
-# --- pure conversions ------------------------------------------------------------------------
-
-
-def quaternion_multiply(a: Sequence[float], b: Sequence[float]) -> tuple[float, ...]:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
-
-
-def _transform(header: Any, child: str, xyz: Sequence[float], q: Sequence[float]) -> Any:
-    types = ros2.TYPESTORE.types
-    return types["geometry_msgs/msg/TransformStamped"](
-        header=header,
-        child_frame_id=child,
-        transform=types["geometry_msgs/msg/Transform"](
-            translation=types["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
-            rotation=types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
-        ),
-    )
-
-
-def tf_message(truth: SimTruth, robot: Robot) -> Any:
-    """tf2_msgs/TFMessage of the truth: the base in odom (the world), the laser on the base,
-    and the camera's optical frame in odom (its truth pose: centre and yaw)."""
-    x, y, yaw = truth.pose
-    cx, cy, cz, cyaw = truth.camera
-
-    def header(frame: str) -> Any:
-        return ros2.ros_header(Header(truth.header.stamp, frame))
-
-    identity = (0.0, 0.0, 0.0, 1.0)
-    transforms = [
-        _transform(header(WORLD_FRAME), BASE_FOOTPRINT, (x, y, 0.0), yaw_quaternion(yaw)),
-        _transform(header(BASE_FOOTPRINT), BASE_LINK, (0.0, 0.0, 0.0), identity),
-        _transform(
-            header(BASE_LINK), LASER_FRAME, (robot.laser_x_m, 0.0, robot.laser_z_m), identity
-        ),
-        _transform(
-            header(WORLD_FRAME),
-            CAMERA_FRAME,
-            (cx, cy, cz),
-            quaternion_multiply(yaw_quaternion(cyaw), OPTICAL_IN_BODY),
-        ),
-    ]
-    return ros2.TYPESTORE.types["tf2_msgs/msg/TFMessage"](transforms=transforms)
-
-
-def pose_stamped(truth: SimTruth) -> Any:
-    types = ros2.TYPESTORE.types
-    x, y, yaw = truth.pose
-    q = yaw_quaternion(yaw)
-    return types["geometry_msgs/msg/PoseStamped"](
-        header=ros2.ros_header(Header(truth.header.stamp, WORLD_FRAME)),
-        pose=types["geometry_msgs/msg/Pose"](
-            position=types["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-            orientation=types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
-        ),
-    )
-
-
-def path_message(poses: Sequence[Any], stamp: Header) -> Any:
-    return ros2.TYPESTORE.types["nav_msgs/msg/Path"](
-        header=ros2.ros_header(Header(stamp.stamp, WORLD_FRAME)), poses=list(poses)
-    )
-
-
-def marker_array(returns: PointCloud | None, centres: Sequence[Marker]) -> Any:
-    """visualization_msgs/MarkerArray: the obstacle returns as one POINTS marker (id 0, in the
-    cloud's frame), then each centre marker as it came."""
-    markers = [ros2.to_ros2(m) for m in centres]
-    if returns is not None:
-        types = ros2.TYPESTORE.types
-        points = ros2.make(
-            "visualization_msgs/msg/Marker",
-            header=ros2.ros_header(returns.header),
-            ns="obstacle",
-            id=0,
-            type=8,  # POINTS
-            action=0,
-            scale=types["geometry_msgs/msg/Vector3"](x=0.03, y=0.03, z=0.0),
-            color=types["std_msgs/msg/ColorRGBA"](r=0.9, g=0.3, b=0.1, a=1.0),
-            points=[
-                types["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2]))
-                for p in returns.points
-            ],
-        )
-        points.pose.orientation.w = 1.0
-        markers.insert(0, points)
-    return ros2.TYPESTORE.types["visualization_msgs/msg/MarkerArray"](markers=markers)
+# --- the camera image ----------------------------------------------------------------------------
 
 
 def annotated_jpeg(
@@ -248,15 +137,15 @@ class View:
         self._server = server
         self._robot = robot
         self._desired_px = desired_px
-        made = {topic: Channel(topic, ros_type) for topic, ros_type in CHANNELS.items()}
+        self._made = {topic: Channel(topic, ros_type) for topic, ros_type in CHANNELS.items()}
         self._channels = {
-            name: made[f"/{topic.suffix}"] for name, topic in TOPICS.items() if name != "image"
+            name: self._made[f"/{topic.suffix}"]
+            for name, topic in TOPICS.items()
+            if name != "image"
         }
-        self._compressed = made[COMPRESSED_IMAGE]
-        self._tf, self._path, self._markers = made["/tf"], made["/path"], made["/markers"]
-        self._poses: list[Any] = []
-        self._last_pose_ns = -(2**62)
-        self._centres: dict[str, Marker] = {}
+        self._compressed = self._made[COMPRESSED_IMAGE]
+        self._scene = Scene(robot)
+        self._scene_lock = threading.Lock()  # the subscribers' callbacks may run at once
         self._tags: dict[int, TagDetection] = {}
         self._image: Image | None = None
         self._image_ready = threading.Condition()
@@ -301,24 +190,10 @@ class View:
                 for old in sorted(self._tags)[:-8]:
                     del self._tags[old]
                 self._image_ready.notify_all()
-        elif name == "truth":
-            self._on_truth(message, stamp_ns)
-        elif name in CENTRE_MARKERS:
-            self._centres[name] = message
-        elif name == "viz_obstacle" and self._markers.watched:
-            centres = [self._centres[n] for n in CENTRE_MARKERS if n in self._centres]
-            self._markers.log(marker_array(message, centres), stamp_ns)
-
-    def _on_truth(self, truth: SimTruth, stamp_ns: int) -> None:
-        if self._tf.watched:
-            self._tf.log(tf_message(truth, self._robot), stamp_ns)
-        if stamp_ns < self._last_pose_ns:  # a new episode (the sim restarted)
-            self._poses.clear()
-        if stamp_ns - self._last_pose_ns >= PATH_EVERY_S * 1e9 or stamp_ns < self._last_pose_ns:
-            self._last_pose_ns = stamp_ns
-            self._poses.append(pose_stamped(truth))
-            if self._path.watched:
-                self._path.log(path_message(self._poses, truth.header), stamp_ns)
+        with self._scene_lock:
+            made = self._scene.update(name, message, lambda c: self._made[c].watched)
+        for channel, ros_message in made:
+            self._made[channel].log(ros_message, stamp_ns)
 
     def _draw_images(self) -> None:
         while True:

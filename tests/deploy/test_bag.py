@@ -12,7 +12,8 @@ from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 
 from common import ros2
-from common.messages import Clock, Header, Image, Int32, LaserScan, Time
+from common.messages import Clock, Header, Image, Int32, LaserScan, SimTruth, Time
+from common.ros2_scene import DERIVED
 from common.topics import TOPICS
 from deploy.bag import RAW_PREFIX, BagWriter, info, topic_of_channel
 
@@ -57,6 +58,8 @@ def bag(tmp_path: Path) -> Path:
             writer.write(key("scan"), scan(tick * 10_000_000).encode())
         if tick % 3 == 0:
             writer.write(key("image"), image(tick * 10_000_000).encode())
+        truth = SimTruth(Header.at(tick * 10_000_000), [0.1 * tick, 0, 0], 0, [0, 0, 1, 0])
+        writer.write(key("truth"), truth.encode())
     writer.write(key("mix_mode"), Int32(Header.at(110_000_000), 1).encode())
     writer.write(key("scan"), b"\x93not a scan")  # at the last clock's time
     writer.write(f"{NS}/someone/else", b"\x01\x02")
@@ -86,7 +89,10 @@ def test_each_key_is_on_its_ros2_channel_and_its_raw_channel(bag: Path) -> None:
     for channel, messages in channels.items():
         topic = topic_of_channel(channel)
         for _, data, msgtype in messages:
-            if topic is None:
+            if channel in DERIVED:
+                assert msgtype == DERIVED[channel]
+                ros2.TYPESTORE.deserialize_cdr(data, msgtype)
+            elif topic is None:
                 ros2.payload_from_cdr(data)
             else:
                 assert msgtype == ros2.ros2_type(topic.type)
@@ -136,3 +142,12 @@ def test_info_says_what_the_bag_holds(bag: Path) -> None:
     }
     assert lines["/clock"] == ["reactive_nav_msgs/msg/Clock", "12"]
     assert lines["/xtion/rgb/image_raw"] == ["sensor_msgs/msg/Image", "4"]
+
+
+def test_the_scene_the_view_shows_is_kept_too(bag: Path) -> None:
+    channels = read_rosbags(bag)
+    assert len(channels["/tf"]) == 12  # a TFMessage each truth
+    assert len(channels["/path"]) == 2  # a pose each 0.1 s of sim time: at 0 and 0.1 s
+    tf = ros2.TYPESTORE.deserialize_cdr(channels["/tf"][-1][1], "tf2_msgs/msg/TFMessage")
+    base = next(t for t in tf.transforms if t.child_frame_id == "base_footprint")
+    assert base.transform.translation.x == pytest.approx(1.1)

@@ -14,7 +14,8 @@ import pytest
 from common import ros2
 from common.messages import Header, Image, SimTruth
 from common.robot import load_robot
-from deploy.view import CHANNELS, LAYOUT, annotated_jpeg, tf_message
+from common.ros2_scene import tf_message
+from deploy.view import CHANNELS, LAYOUT, annotated_jpeg
 
 
 def layout_paths() -> list[str]:

@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Reader
 
 from common import ros2
 from common.messages import Clock
+from common.ros2_scene import DERIVED
 from deploy.bag import RAW_PREFIX, RUN_CHANNEL, topic_of_channel
 from deploy.replay import SETTLE_TICKS, first_divergence, replay
 from deploy.run import BAG_DIR, RunConfig, run_scenario
@@ -62,6 +63,10 @@ def test_a_recorded_run_is_a_bag_of_every_key(bag: Path) -> None:
                 run = ros2.TYPESTORE.deserialize_cdr(data, connection.msgtype).data
                 assert json.loads(run)["scenario_name"] == "armchair"
                 continue
+            if connection.topic in DERIVED:  # the scene: /tf, /path, /markers
+                ros2.TYPESTORE.deserialize_cdr(data, connection.msgtype)
+                stamps.setdefault(connection.topic, []).append(timestamp)
+                continue
             if topic is None:
                 assert connection.topic.startswith(RAW_PREFIX), connection.topic
                 key, _ = ros2.payload_from_cdr(data)
@@ -90,6 +95,8 @@ def test_a_recorded_run_is_a_bag_of_every_key(bag: Path) -> None:
         return sum(1 for t in stamps[topic] if t <= until_ns)
 
     assert count("truth", cap_ns) == count("joint_states", cap_ns) == len(ticks)
+    assert count("/tf", cap_ns) == len(ticks)
+    assert count("/markers") == count("viz_obstacle")
     assert count("scan") == count("spiral_center") == count("spiral_cmd") == sampled["scan"] > 40
     assert count("image") == count("vf") == count("ibvs_cmd") == sampled["image"] > 80
     assert count("cmd_vel") == count("mix_status") == settled_ns // PERIOD_NS + 1
