@@ -90,13 +90,17 @@ class BagWriter:
         if isinstance(message, Clock):
             self._clock_ns = stamp_ns
         if message is not None:
-            self._put(f"/{topic.suffix}", topic.type, stamp_ns, ros2.serialize(message))
+            self._put(
+                f"/{topic.suffix}", ros2.ros2_type(topic.type), stamp_ns, ros2.serialize(message)
+            )
             for channel, ros_message in self._scene.update(topic.name, message):
                 data = bytes(ros2.TYPESTORE.serialize_cdr(ros_message, DERIVED[channel]))
                 self._put(channel, DERIVED[channel], stamp_ns, data)
         if message is None or not isinstance(message, EXACT_ROS2_FORM):
             name = topic.suffix if topic is not None else key.removeprefix(self._prefix)
-            self._put(f"{RAW_PREFIX}/{name}", None, stamp_ns, ros2.payload_cdr(key, payload))
+            self._put(
+                f"{RAW_PREFIX}/{name}", ros2.PAYLOAD_TYPE, stamp_ns, ros2.payload_cdr(key, payload)
+            )
 
     def write_run(self, run: dict[str, Any]) -> None:
         """The settings of the run recorded (scenario file, profile, clock, settings), as JSON
@@ -105,17 +109,10 @@ class BagWriter:
         data = bytes(ros2.TYPESTORE.serialize_cdr(text, "std_msgs/msg/String"))
         self._put(RUN_CHANNEL, "std_msgs/msg/String", 0, data)
 
-    def _put(
-        self, channel: str, message_type: type | str | None, stamp_ns: int, data: bytes
-    ) -> None:
+    def _put(self, channel: str, ros_type: str, stamp_ns: int, data: bytes) -> None:
+        """``data`` (CDR of ``ros_type``) on ``channel`` at sim time ``stamp_ns``."""
         connection = self._connections.get(channel)
         if connection is None:
-            if message_type is None:
-                ros_type = ros2.PAYLOAD_TYPE
-            elif isinstance(message_type, str):
-                ros_type = message_type
-            else:
-                ros_type = ros2.ros2_type(message_type)
             connection = self._writer.add_connection(channel, ros_type, typestore=ros2.TYPESTORE)
             self._connections[channel] = connection
         self._writer.write(connection, stamp_ns, data)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 import tempfile
 import threading
@@ -44,12 +43,9 @@ from deploy.launch import (
     Processes,
     endpoint,
     free_port,
-    pipeline_flags,
     router_config,
-    service_command,
-    split_overrides,
 )
-from deploy.run import START_TIMEOUT_S, checked_settings
+from deploy.run import START_TIMEOUT_S, RunConfig, checked_settings, service_commands
 from deploy.services import CONTROLLERS
 
 log = logging.getLogger(__name__)
@@ -223,8 +219,8 @@ def replay(
     connect = endpoint(free_port())
     scenario = out / f"{run['scenario_name']}.toml"
     scenario.write_text(run["scenario_toml"])
-    by_service = split_overrides(settings)
-    extra = pipeline_flags(str(scenario), by_service)
+    config = RunConfig(str(scenario), out, clock=clock, profile=run["profile"], namespace=namespace)
+    commands = service_commands(config, str(scenario), connect, settings)  # as run starts them
     processes = Processes(out / "logs")
     with zenoh.open(router_config(connect)) as session:
         token = session.liveliness().declare_token(liveliness_key(namespace, REPLAYER))
@@ -232,19 +228,7 @@ def replay(
         liveliness = Liveliness(session, namespace)
         try:
             for name in CONTROLLERS:
-                processes.start(
-                    name,
-                    service_command(
-                        name,
-                        connect,
-                        namespace,
-                        clock,
-                        run["profile"],
-                        by_service[name],
-                        extra[name],
-                        parent_pid=os.getpid(),
-                    ),
-                )
+                processes.start(name, commands[name])
             missing = liveliness.wait_for(
                 CONTROLLERS, START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
             )
