@@ -26,6 +26,7 @@ time itself (the sim) returns its own loop from ``build``, which calls :meth:`No
 from __future__ import annotations
 
 import argparse
+import ctypes
 import heapq
 import json
 import logging
@@ -688,6 +689,31 @@ def name_process(name: str, flags: Sequence[str]) -> None:
     setproctitle.setproctitle(" ".join([f"reactive-nav-{name}", *flags]))
 
 
+# glibc's malloc serves a large block (above a threshold that starts at 128 kB and adapts only
+# to sizes freed before) with mmap and unmaps it when freed, and gives free memory at the heap's
+# top back to the OS. An image (921 kB) allocated and freed at 30 Hz at every hop then costs a
+# page fault per 4 kB page, each time: 5 ms to turn a ROS 2 image into ours, 0.4 ms with freed
+# blocks kept for reuse (docs/performance.md, "Allocation").
+MALLOC_MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024  # glibc's largest: blocks below it from the heap
+MALLOC_TRIM_THRESHOLD_BYTES = 128 * 1024 * 1024  # free memory at the heap's top kept up to this
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt's parameters (malloc.h)
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc keep freed large blocks for reuse instead of unmapping them (see
+    above); True where it did, False on a C library without ``mallopt`` (musl, macOS)."""
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return bool(
+        mallopt(_M_MMAP_THRESHOLD, MALLOC_MMAP_THRESHOLD_BYTES)
+        and mallopt(_M_TRIM_THRESHOLD, MALLOC_TRIM_THRESHOLD_BYTES)
+    )
+
+
 def configure_logging(level: str, name: str) -> None:
     logging.basicConfig(
         level=level.upper(),
@@ -727,6 +753,7 @@ def run_service(service: Service, argv: Iterable[str] | None = None) -> int:
     flags = list(sys.argv[1:] if argv is None else argv)
     args = service.parser().parse_args(flags)
     name_process(service.name, flags)
+    keep_freed_memory()
     configure_logging(args.log_level, service.name)
     stop = install_stop_handlers()
     if args.exit_with_parent is not None:

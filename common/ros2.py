@@ -113,7 +113,16 @@ def _zero(base: str) -> Any:
 
 
 def make(ros_type: str, **fields: Any) -> Any:
-    return dataclasses.replace(blank(ros_type), **fields)
+    """A ROS 2 message of ``ros_type`` with ``fields`` and the rest blank (as :func:`blank`);
+    only the missing fields are built, since this runs for every message recorded or sent."""
+    cls = TYPESTORE.types[ros_type]
+    _, defs = TYPESTORE.fielddefs[ros_type]
+    unknown = fields.keys() - {name for name, _ in defs}
+    if unknown:
+        raise TypeError(f"{ros_type} has no field {', '.join(sorted(unknown))}")
+    return cls(
+        **{name: fields[name] if name in fields else _blank_field(desc) for name, desc in defs}
+    )
 
 
 # --- the pieces ------------------------------------------------------------------------------

@@ -137,6 +137,9 @@ def topic_for_key(key: str, namespace: str) -> Topic:
     raise KeyError(f"no topic has key {key!r} in namespace {namespace!r}")
 
 
+RECORD_TOKEN = "record"  # the liveliness name of a recording (deploy/bag.py), once subscribed
+
+
 def liveliness_key(namespace: str, service: str) -> str:
     """The liveliness token a running service holds, so others see that it is alive."""
     return f"{namespace}/alive/{service}"

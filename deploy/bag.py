@@ -23,6 +23,7 @@ import logging
 import queue
 import sys
 import threading
+import time
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
@@ -44,14 +45,20 @@ from common.node import (
 )
 from common.robot import load_robot
 from common.ros2_scene import DERIVED, Scene
-from common.topics import DEFAULT_NAMESPACE, TOPICS, Topic, check_namespace
+from common.topics import (
+    DEFAULT_NAMESPACE,
+    RECORD_TOKEN,
+    TOPICS,
+    Topic,
+    check_namespace,
+    liveliness_key,
+)
 
 log = logging.getLogger(__name__)
 
 BAG_VERSION = 9  # rosbag2's metadata version of Jazzy and later
 RAW_PREFIX = "/reactive_nav/raw"
 RUN_CHANNEL = "/reactive_nav/run"  # std_msgs/msg/String: the run's settings as JSON (replay's)
-QUEUE_TIMEOUT_S = 0.2  # the writer thread's wait for a sample before it looks at stop
 EXACT_ROS2_FORM = (Image,)  # types whose ROS 2 form is every field of ours: no raw channel
 
 
@@ -191,6 +198,12 @@ def parser(command: str = "record") -> argparse.ArgumentParser:
         help="write the MCAP chunks uncompressed (default: zstd)",
     )
     p.add_argument(
+        "--run-settings",
+        type=Path,
+        metavar="JSON",
+        help=f"a run's settings (run --record writes them) to keep on {RUN_CHANNEL}, for a replay",
+    )
+    p.add_argument(
         "--exit-with-parent",
         type=int,
         metavar="PID",
@@ -221,12 +234,22 @@ def main(argv: Sequence[str], command: str = "record") -> int:
     stop = install_stop_handlers()
     if args.exit_with_parent is not None:
         stop_with_parent(stop, args.exit_with_parent)
+    try:
+        run = None if args.run_settings is None else json.loads(args.run_settings.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"reactive-nav {command}: --run-settings {args.run_settings}: {exc}", file=sys.stderr)
+        return 2
     with zenoh.open(zenoh_config(args)) as session:
         recorder = BagRecorder(session, namespace, args.out, args.compress)
+        if run is not None:
+            recorder.bag.write_run(run)
+        # said once subscribed: who waits for it (run --record) misses nothing after it
+        token = session.liveliness().declare_token(liveliness_key(namespace, RECORD_TOKEN))
         print(f"recording {namespace}/** into {args.out} (Ctrl-C to stop)", file=sys.stderr)
         stop.wait(args.duration)
+        token.undeclare()
         recorder.close()
-    print(recorder.bag.summary())
+    print(f"{recorder.bag.summary()}; {time.process_time():.1f} s of CPU", flush=True)
     return 0
 
 

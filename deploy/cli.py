@@ -80,6 +80,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"reactive-nav: unknown command {command!r}\n\n{usage()}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[command][0])
+    from common.node import keep_freed_memory  # as every service does: images at 30 Hz
+
+    keep_freed_memory()
     return int(module.main(rest, command=command) or 0)
 
 

@@ -32,6 +32,7 @@ from common.node import (
     Node,
     configure_logging,
     install_stop_handlers,
+    keep_freed_memory,
     name_process,
     stop_with_parent,
     zenoh_config,
@@ -60,6 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--log-level", default="INFO")
     args = parser.parse_args(argv)
     name_process("composed", sys.argv[1:] if argv is None else list(argv))
+    keep_freed_memory()
     configure_logging(args.log_level, "composed")
     services = json.loads(args.spec.read_text())["services"]
     parsed, loaded = {}, {}

@@ -25,7 +25,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import zenoh
 
@@ -35,7 +35,13 @@ from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
 from common.robot import Robot, load_robot
 from common.ros2_wire import MODES as ROS2_MODES
-from common.topics import DEFAULT_NAMESPACE, check_namespace, info_key, liveliness_key
+from common.topics import (
+    DEFAULT_NAMESPACE,
+    RECORD_TOKEN,
+    check_namespace,
+    info_key,
+    liveliness_key,
+)
 from deploy.launch import (
     COMPOSE_ENTRY,
     SERVICE_ENTRY,
@@ -56,13 +62,13 @@ from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import Scenario, ScenarioError, catalogue, load_scenario
 
-if TYPE_CHECKING:
-    from deploy.bag import BagRecorder
-
 log = logging.getLogger(__name__)
 
 RECORDER = "recorder"
 BAG_DIR = "bag"  # run --record: the bag's directory in the run's out
+BAG_PROCESS = "record"  # ... and its process (logs/record.log)
+BAG_CLOSE_S = 30.0  # for it to write what it has queued and close the bag
+CLI_ENTRY = (sys.executable, "-m", "deploy.cli")
 ROS2_GATEWAY = "ros2_gateway"
 START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
 STALL_TIMEOUT_S = 30.0  # no sim progress for this long (wall): the run is an error
@@ -264,13 +270,14 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     previous = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main_thread else None
     with zenoh.open(router_config(connect)) as session:
         recorder = Recorder(session, config.namespace, on_change=wake.set)
-        bag = start_bag(session, config, scenario, overrides)
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
+        bag = Processes(config.out / "logs")
         dropped: dict[str, int] = {}
         failed: dict[str, int] = {}
         rss_mb: dict[str, float] = {}
         try:
+            start_bag(bag, liveliness, config, scenario, connect, overrides)
             start_services(processes, commands, config)
             missing = liveliness.wait_for(
                 run_services(config), START_TIMEOUT_S, give_up=lambda: bool(processes.exited())
@@ -298,12 +305,14 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             log.error("%s", exc)
         finally:
             processes.stop()
+            bag.stop(BAG_CLOSE_S)  # after the services: it has all they sent
+            if bag.exited().get(BAG_PROCESS, 0) != 0:
+                log.error("the recording failed:\n%s", bag.log_tail(BAG_PROCESS))
+            elif config.record:
+                print(f"bag: {bag.log_tail(BAG_PROCESS, lines=1)}", file=sys.stderr)
             token.undeclare()
             liveliness.close()
             recorder.close()
-            if bag is not None:
-                bag.close()
-                print(f"bag: {bag.bag.summary()}", file=sys.stderr)
             if in_main_thread:
                 signal.signal(signal.SIGTERM, previous)
     result = metrics(
@@ -330,30 +339,56 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
 
 
 def start_bag(
-    session: zenoh.Session, config: RunConfig, scenario: Scenario, overrides: Sequence[str]
-) -> BagRecorder | None:
-    """With ``config.record``, a bag of every key in ``out/bag`` (the last run's replaced, as
-    its metrics.json is), subscribed before any service starts, so it misses nothing; the run's
-    settings in it, for a replay."""
+    bag: Processes,
+    liveliness: Liveliness,
+    config: RunConfig,
+    scenario: Scenario,
+    connect: str,
+    overrides: Sequence[str],
+) -> None:
+    """With ``config.record``, ``reactive-nav record`` in a process of its own (so writing the
+    bag never holds up the router in this one) into ``out/bag`` (the last run's replaced, as its
+    metrics.json is), with the run's settings for a replay; returns once it is subscribed, before
+    any service starts, so it misses nothing."""
     if not config.record:
-        return None
-    from deploy.bag import BagRecorder  # rosbags, imported only by runs that record
-
+        return
     path = config.out / BAG_DIR
     if path.exists():
         shutil.rmtree(path)
-    bag = BagRecorder(session, config.namespace, path)
-    bag.bag.write_run(
-        {
-            "scenario_name": scenario.name,
-            "scenario_toml": Path(scenario.source).read_text(),
-            "clock": config.clock,
-            "profile": config.profile,
-            "settings": list(overrides),
-            "namespace": config.namespace,
-        }
+    settings = config.out / "bag_run.json"
+    settings.write_text(
+        json.dumps(
+            {
+                "scenario_name": scenario.name,
+                "scenario_toml": Path(scenario.source).read_text(),
+                "clock": config.clock,
+                "profile": config.profile,
+                "settings": list(overrides),
+                "namespace": config.namespace,
+            }
+        )
     )
-    return bag
+    bag.start(
+        BAG_PROCESS,
+        [
+            *CLI_ENTRY,
+            "record",
+            "--namespace",
+            config.namespace,
+            "--out",
+            str(path),
+            "--run-settings",
+            str(settings),
+            "--connect",
+            connect,
+            "--exit-with-parent",
+            str(os.getpid()),
+        ],
+    )
+    if liveliness.wait_for([RECORD_TOKEN], START_TIMEOUT_S, give_up=lambda: bool(bag.exited())):
+        raise RuntimeError(
+            f"the recording did not start: {bag.log_tail(BAG_PROCESS) or 'no output'}"
+        )
 
 
 class Pace:
