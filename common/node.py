@@ -199,6 +199,22 @@ class FailureCounter(_BurstCounter):
         self.count(name, error)
 
 
+class ClampCounter(_BurstCounter):
+    """Counts valid commands past the robot's limits, which are clamped (as the robot's own
+    controllers clamp them), per key; logs the first of each burst and the burst's size."""
+
+    def __init__(self, node_name: str) -> None:
+        super().__init__(
+            node_name,
+            "%s: clamped a command on %s: %s",
+            "%s: %d more commands were clamped on %s",
+            traceback=False,
+        )
+
+    def clamp(self, key: str, what: str) -> None:
+        self.count(key, ValueError(what))
+
+
 # --- publishers and the node ------------------------------------------------------------------
 
 
@@ -251,6 +267,7 @@ class Node:
         self.clock_mode = clock_mode
         self.drops = DropCounter(name)
         self.failures = FailureCounter(name)
+        self.clamped = ClampCounter(name)
         self.now_ns = 0  # sim time of the latest NS/clock
         self.tick_ns = 0  # the tick a trigger computes for: lockstep's tick, else now_ns
         self.clock: Clock | None = None
@@ -488,6 +505,7 @@ class Node:
             "publishes": sorted(self._publishes),
             "dropped": self.drops.snapshot(),
             "failed": self.failures.snapshot(),
+            "clamped": self.clamped.snapshot(),
             "episode": self.episode,
             # For a stall's diagnosis (common.lockstep.holdup): what the oldest pending tick
             # waits for, and how long the dispatch thread has been on its current message.

@@ -39,6 +39,7 @@ from common.messages import (
     LaserScan,
     Marker,
     Message,
+    MessageError,
     MixStatus,
     PointCloud,
     SimTruth,
@@ -469,9 +470,15 @@ def serialize(message: Message) -> bytes:
 def deserialize(
     data: bytes | memoryview, message_type: type[Message], header: Header | None = None
 ) -> Message:
-    """CDR bytes of ``message_type``'s ROS 2 form back to ``message_type``."""
-    ros = TYPESTORE.deserialize_cdr(bytes(data), ros2_type(message_type))
-    return from_ros2(ros, message_type, header)
+    """CDR bytes of ``message_type``'s ROS 2 form back to ``message_type``; MessageError for
+    bytes that are not one (as our msgpack decoders raise: the one error a decoder raises)."""
+    ros_type = ros2_type(message_type)
+    try:
+        return from_ros2(TYPESTORE.deserialize_cdr(bytes(data), ros_type), message_type, header)
+    except Exception as exc:  # rosbags raises SerdeError, and numpy and struct their own
+        raise MessageError(
+            message_type.__name__, "", f"not a CDR {ros_type} ({type(exc).__name__}: {exc})"
+        ) from exc
 
 
 def payload_cdr(key: str, payload: bytes) -> bytes:

@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import zenoh
 
 from common import ros2, ros2_wire
-from common.messages import Message
+from common.messages import Message, MessageError
 from common.ros2_wire import Layout, RobotTopic, RosNode
 
 log = logging.getLogger(__name__)
@@ -105,7 +105,7 @@ class RobotLink:
                     ros2_wire.parse_attachment(sample.attachment.to_bytes())
                 # a header-less type (Twist) comes with none: the receiver stamps it
                 message = ros2.deserialize(sample.payload.to_bytes(), topic.message_type)
-            except Exception as exc:  # rosbags raises several types on bad CDR
+            except (MessageError, ValueError) as exc:  # bad CDR, or a bad attachment
                 self._malformed(key, exc)
                 return
             self._received(topic, message)

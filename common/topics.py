@@ -120,6 +120,28 @@ TOPICS: dict[str, Topic] = _topics(
     Topic("mix_status", "mix/status", MixStatus, "100 Hz"),
 )
 
+# Which service publishes each topic: the one that may put on its key in the secure
+# deployment's access control (deploy/secure.py); the mixer alone drives the base and the head.
+PUBLISHED_BY: dict[str, tuple[str, ...]] = {
+    "sim": ("scan", "image", "depth", "joint_states", "clock", "truth"),
+    "detector": ("vf", "tag"),
+    "laser_processing": (
+        "spiral_center",
+        "nb_obst",
+        "scan_fused",
+        "viz_depth",
+        "viz_obstacle",
+        "viz_oc",
+        "viz_ob",
+        "viz_op",
+        "viz_os",
+    ),
+    "spiral": ("spiral_cmd",),
+    "ibvs": ("ibvs_cmd",),
+    "mixer": ("cmd_vel", "head_command", "mix_mode", "mix_status"),
+    "ros2_gateway": ("scan", "image", "joint_states"),  # a ROS 2 robot's, in the sim's place
+}
+
 
 def check_namespace(namespace: str) -> str:
     if not _NAMESPACE.match(namespace):

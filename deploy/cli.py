@@ -48,6 +48,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bag": ("deploy.bag", "bag info BAG: a bag's duration, channels, types and counts"),
     "view": ("deploy.view", "a live Foxglove WebSocket view of a namespace (ws://HOST:8765)"),
     "replay": ("deploy.replay", "the controllers on a recorded run's sensor data (--check)"),
+    "certs": ("deploy.certs", "a CA and a certificate per identity for up --secure (mTLS, ACL)"),
+    "fuzz": ("deploy.fuzz", "random and mutated payloads into every decoder: only MessageError"),
 }
 
 

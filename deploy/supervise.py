@@ -14,6 +14,7 @@ the sim on one host and the controllers on another (see deploy/README.md).
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
 import re
@@ -32,6 +33,7 @@ from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
 from common.robot import load_robot
 from common.topics import DEFAULT_NAMESPACE, check_namespace
+from deploy import secure
 from deploy.launch import (
     LOOPBACK,
     STOP_GRACE_S,
@@ -138,6 +140,7 @@ class Deployment:
     connect: str | None = None  # another host's router: no router here, services as clients
     services: tuple[str, ...] = tuple(SERVICE_MODULES)
     overrides: tuple[str, ...] = ()  # SERVICE.NAME=VALUE
+    certs: Path | None = None  # --secure: TLS, mTLS and the ACL with these (deploy/certs.py)
 
     @property
     def hosts_router(self) -> bool:
@@ -145,6 +148,8 @@ class Deployment:
 
     @property
     def router_listen(self) -> str:
+        if self.certs is not None:
+            return secure.endpoint(self.host, self.port)
         return endpoint(self.port, self.host)
 
     @property
@@ -152,7 +157,42 @@ class Deployment:
         """The router endpoint the services (and `up`'s own check) connect to."""
         if self.connect is not None:
             return self.connect
+        if self.certs is not None:  # the name the router's certificate holds for this host
+            return secure.endpoint(
+                "localhost" if self.host == WILDCARD_HOST else self.host, self.port
+            )
         return endpoint(self.port, LOOPBACK if self.host == WILDCARD_HOST else self.host)
+
+    def check_secure(self) -> None:
+        """ValueError for a secure deployment that cannot be one."""
+        if self.certs is None:
+            return
+        if "ros2_gateway" in self.services:
+            raise ValueError(
+                "--secure: the access control covers this namespace's keys only, not a ROS 2 "
+                "robot's; run ros2_gateway without --secure"
+            )
+        missing = [f"{n}.json5" for n in (*self.services, secure.LAUNCHER)]
+        missing = [f for f in missing if not (self.certs / f).exists()]
+        if self.hosts_router and not (self.certs / f"{secure.ROUTER}.pem").exists():
+            missing.append(f"{secure.ROUTER}.pem")
+        if missing:
+            raise ValueError(
+                f"--secure {self.certs}: no {', '.join(missing)} (make them with "
+                f"`reactive-nav certs {self.certs}`)"
+            )
+
+    def router_file(self, run_dir: RunDir) -> Path:
+        """Where the secure router's configuration (its ACL) is written."""
+        return run_dir.root / "router.json5"
+
+    def session_config(self) -> zenoh.Config:
+        """`up`'s own session: a client of the router, as the launcher identity if secure."""
+        if self.certs is None:
+            return client_config(self.join)
+        conf = zenoh.Config.from_file(str(self.certs / f"{secure.LAUNCHER}.json5"))
+        conf.insert_json5("connect/endpoints", json.dumps([self.join]))
+        return conf
 
     @property
     def programs(self) -> list[str]:
@@ -223,23 +263,32 @@ def wait_gone(pids: Iterable[int], timeout_s: float) -> set[int]:
 # --- the supervisord configuration ------------------------------------------------------------
 
 
-def program_commands(deployment: Deployment) -> dict[str, list[str]]:
-    """Each program's command line, the router first and the sim last (start order)."""
+def program_commands(
+    deployment: Deployment, run_dir: RunDir = RunDir(DEFAULT_RUN_DIR)
+) -> dict[str, list[str]]:
+    """Each program's command line, the router first and the sim last (start order). Secure,
+    every service is a client of the router with its own identity's configuration."""
     by_service = split_overrides(deployment.overrides)
-    link = "peer" if deployment.hosts_router else "client"
-    zenoh_file = ONE_HOST_CONFIG if deployment.hosts_router else MULTI_HOST_CONFIG
+    link = "peer" if deployment.hosts_router and deployment.certs is None else "client"
+
+    def zenoh_file(name: str) -> Path:
+        if deployment.certs is not None:
+            return deployment.certs / f"{name}.json5"
+        return ONE_HOST_CONFIG if deployment.hosts_router else MULTI_HOST_CONFIG
+
     extra = {
-        name: ["--config", str(zenoh_file), *flags]
+        name: ["--config", str(zenoh_file(name)), *flags]
         for name, flags in pipeline_flags(str(deployment.scenario_file), by_service).items()
     }
     commands = {}
     if deployment.hosts_router:
+        router_file = ROUTER_CONFIG if deployment.certs is None else deployment.router_file(run_dir)
         commands[ROUTER] = [
             sys.executable,
             "-m",
             "deploy.router",
             "--config",
-            str(ROUTER_CONFIG),
+            str(router_file),
             "--listen",
             deployment.router_listen,
         ]
@@ -366,7 +415,7 @@ def wait_running(run_dir: RunDir, names: Sequence[str], timeout_s: float) -> Non
 def wait_alive(deployment: Deployment, timeout_s: float) -> None:
     """Wait until every service of ``deployment`` holds its liveliness token on the router."""
     deadline = time.monotonic() + timeout_s
-    session = _open_client(deployment.join, deadline)
+    session = _open_client(deployment, deadline)
     with session:
         liveliness = Liveliness(session, deployment.namespace)
         try:
@@ -382,15 +431,15 @@ def wait_alive(deployment: Deployment, timeout_s: float) -> None:
         )
 
 
-def _open_client(connect: str, deadline: float) -> zenoh.Session:
-    """A client session of the router at ``connect``, retried until ``deadline`` (a router
+def _open_client(deployment: Deployment, deadline: float) -> zenoh.Session:
+    """A client session of the deployment's router, retried until ``deadline`` (a router
     just started may not listen yet)."""
     while True:
         try:
-            return zenoh.open(client_config(connect))
+            return zenoh.open(deployment.session_config())
         except zenoh.ZError as exc:
             if time.monotonic() >= deadline:
-                raise DeployError(f"cannot reach the router at {connect}: {exc}") from None
+                raise DeployError(f"cannot reach the router at {deployment.join}: {exc}") from None
             time.sleep(POLL_S)
 
 
@@ -413,7 +462,12 @@ def up(deployment: Deployment, run_dir: RunDir, timeout_s: float = UP_TIMEOUT_S)
     if len(str(run_dir.socket).encode()) > SOCKET_PATH_MAX:
         raise DeployError(f"{run_dir.socket}: longer than a unix socket path may be")
     run_dir.logs.mkdir(parents=True, exist_ok=True)
-    run_dir.conf.write_text(supervisord_conf(run_dir, program_commands(deployment)))
+    if deployment.certs is not None and deployment.hosts_router:
+        config = secure.router_config(
+            deployment.certs, deployment.router_listen, deployment.namespace
+        )
+        secure.write(deployment.router_file(run_dir), config)
+    run_dir.conf.write_text(supervisord_conf(run_dir, program_commands(deployment, run_dir)))
     start_supervisord(run_dir)
     deadline = time.monotonic() + timeout_s
     try:
@@ -489,6 +543,14 @@ def up_parser(command: str) -> argparse.ArgumentParser:
         metavar="SERVICE.NAME=VALUE",
         help="a service's parameter (repeatable)",
     )
+    parser.add_argument(
+        "--secure",
+        type=Path,
+        metavar="CERTS",
+        help="TLS with mutual authentication, every service a client of the router, and an "
+        "access control that lets each put only its own keys (the mixer alone drives); "
+        "CERTS from `reactive-nav certs CERTS` (docs/security.md)",
+    )
     _run_dir_arg(parser)
     return parser
 
@@ -510,7 +572,9 @@ def main_up(argv: Sequence[str], command: str) -> int:
             args.connect,
             tuple(n for n in (*SERVICE_MODULES, *OPTIONAL_MODULES) if n in args.services),
             tuple(args.overrides),
+            None if args.secure is None else args.secure.resolve(),
         )
+        deployment.check_secure()
         check_parameters(deployment.overrides, deployment.profile, deployment.services)
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)

@@ -18,6 +18,12 @@ def rate_limit(current: float, target: float, max_step: float) -> float:
     return current + clamp(target - current, max_step)
 
 
+def _clamped(*values: tuple[str, float, float, str]) -> str | None:
+    """``name asked -> got unit`` for each (name, asked, got, unit) that was clamped."""
+    said = [f"{n} {asked:g} -> {got:g} {unit}" for n, asked, got, unit in values if asked != got]
+    return ", ".join(said) or None
+
+
 def wheel_speeds(v_mps: float, omega_radps: float, robot: Robot) -> tuple[float, float]:
     """Left and right wheel speeds (rad/s, positive rolls forward) of a base moving at
     ``v_mps`` forward and turning at ``omega_radps`` (left positive)."""
@@ -40,11 +46,15 @@ class BaseDrive:
         self.v_mps = 0.0
         self.omega_radps = 0.0
 
-    def command(self, v_mps: float, omega_radps: float, time_s: float) -> None:
-        """A ``cmd_vel`` that arrived at sim time ``time_s`` (s)."""
+    def command(self, v_mps: float, omega_radps: float, time_s: float) -> str | None:
+        """A ``cmd_vel`` that arrived at sim time ``time_s`` (s); what was clamped (None if
+        nothing was), for the log."""
         r = self._robot
         self._target = (clamp(v_mps, r.max_linear_mps), clamp(omega_radps, r.max_angular_radps))
         self._stamp_s = time_s
+        return _clamped(
+            ("v", v_mps, self._target[0], "m/s"), ("ω", omega_radps, self._target[1], "rad/s")
+        )
 
     def target(self, time_s: float) -> tuple[float, float]:
         """The (v, ω) the base heads for at sim time ``time_s``: zero when the command is
@@ -76,9 +86,11 @@ class HeadDrive:
         self.target_rad = clamp(pan_rad, robot.head_pan_limit_rad)
         self._time_left_s = 0.0
 
-    def command(self, pan_rad: float, time_from_start_s: float = 0.0) -> None:
+    def command(self, pan_rad: float, time_from_start_s: float = 0.0) -> str | None:
+        """What was clamped (None if nothing was), for the log."""
         self.target_rad = clamp(pan_rad, self._robot.head_pan_limit_rad)
         self._time_left_s = max(time_from_start_s, 0.0)
+        return _clamped(("pan", pan_rad, self.target_rad, "rad"))
 
     def update(self, pan_rad: float, dt_s: float) -> float:
         """The pan velocity (rad/s) to drive for the next tick of ``dt_s``, the pan being at

@@ -114,7 +114,9 @@ def build(
     )
 
     def on_cmd_vel(msg: Twist) -> None:
-        sim.set_cmd_vel(msg.linear.x, msg.angular.z)
+        clamped = sim.set_cmd_vel(msg.linear.x, msg.angular.z)
+        if clamped is not None:
+            node.clamped.clamp(node.key("cmd_vel"), clamped)
         if robot_link is None:
             commands.cmd_vel_ns = msg.header.stamp.ns
         else:  # a ROS 2 Twist has no stamp; the mixer sends one a tick, from tick 0
@@ -129,7 +131,9 @@ def build(
                 node.key("head_command"), ValueError(f"no {robot.head_pan_joint} in joint_names")
             )
             return
-        sim.set_head_target(target, msg.points[0].time_from_start.s)
+        clamped = sim.set_head_target(target, msg.points[0].time_from_start.s)
+        if clamped is not None:
+            node.clamped.clamp(node.key("head_command"), clamped)
         commands.head_ns = msg.header.stamp.ns
 
     def publish(tick: Tick) -> None:

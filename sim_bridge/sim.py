@@ -137,14 +137,15 @@ class Simulation:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def set_cmd_vel(self, v_mps: float, omega_radps: float) -> None:
-        """The base's velocity command, arrived now (its age counts towards the timeout)."""
-        self._base.command(v_mps, omega_radps, self.time_s)
+    def set_cmd_vel(self, v_mps: float, omega_radps: float) -> str | None:
+        """The base's velocity command, arrived now (its age counts towards the timeout),
+        clamped to the base's limits; what was clamped, if anything."""
+        return self._base.command(v_mps, omega_radps, self.time_s)
 
-    def set_head_target(self, pan_rad: float, time_from_start_s: float = 0.0) -> None:
+    def set_head_target(self, pan_rad: float, time_from_start_s: float = 0.0) -> str | None:
         """The head's pan target (rad), clamped to the pan limit, to reach
-        ``time_from_start_s`` from now (at once if 0: at the speed limit)."""
-        self._head.command(pan_rad, time_from_start_s)
+        ``time_from_start_s`` from now (at once if 0: at the speed limit); what was clamped."""
+        return self._head.command(pan_rad, time_from_start_s)
 
     def record_deadline_miss(self) -> None:
         """Count a lockstep tick that went on without the mixer's command

@@ -29,7 +29,12 @@ from common.odometry import Odometry
 from common.robot import load_robot
 from services.laser_processing.depth import DepthMemory, fold_depth, fused_ranges
 from services.laser_processing.memory import ObstacleMemory, recall
-from services.laser_processing.processing import PARAMS_FILE, LaserParams, spiral_center
+from services.laser_processing.processing import (
+    PARAMS_FILE,
+    LaserParams,
+    blinded,
+    spiral_center,
+)
 
 # App. B pubMarker's colours (r, g, b, a).
 MARKER_COLOURS = {
@@ -66,6 +71,11 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     depth_memory = [DepthMemory()]
 
     def store(scan: LaserScan) -> None:
+        if blinded(scan.ranges, params):  # dropped and counted: the controllers' inputs go stale
+            raise ValueError(
+                f"every beam at or below range_min_valid_m = {params.range_min_valid_m} m: "
+                "the laser is covered or failed"
+            )
         latest[:] = [scan]
 
     def on_joints(msg: JointState) -> None:

@@ -203,6 +203,13 @@ def _finite(name: str, value: float) -> float:
     return v
 
 
+def blinded(ranges: np.ndarray, p: LaserParams) -> bool:
+    """Whether every beam returned at or below ``range_min_valid`` (0 from a covered or failed
+    laser): not "no obstacle" but no sight at all, which the node refuses rather than let the
+    controllers drive on an empty picture."""
+    return len(ranges) > 0 and bool(np.all(ranges <= p.range_min_valid_m))
+
+
 def kept_beams(ranges: np.ndarray, p: LaserParams) -> np.ndarray:
     """Indices of the beams with ``range_min_valid < r < range_max_valid``, finite (step 1)."""
     keep = (ranges > p.range_min_valid_m) & (ranges < p.range_max_valid_m)

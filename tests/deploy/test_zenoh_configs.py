@@ -17,6 +17,7 @@ from common.node import zenoh_config
 from common.topics import liveliness_key
 from deploy.launch import endpoint, free_port
 from deploy.router import CONFIG_DIR, DEFAULT_LISTEN, ROUTER_CONFIG, router_config
+from deploy.secure import SHIPPED_ROUTER_CONFIG
 from deploy.supervise import MULTI_HOST_CONFIG, ONE_HOST_CONFIG
 
 SERVICE_CONFIGS = (ONE_HOST_CONFIG, MULTI_HOST_CONFIG)
@@ -42,7 +43,12 @@ def service_args(config_file: Path, mode: str, connect: str) -> argparse.Namespa
 
 
 def test_every_shipped_file_is_tested() -> None:
-    assert sorted(CONFIG_DIR.glob("*.json5")) == sorted([ROUTER_CONFIG, *SERVICE_CONFIGS])
+    shipped = [
+        ROUTER_CONFIG,
+        *SERVICE_CONFIGS,
+        SHIPPED_ROUTER_CONFIG,
+    ]  # the last: test_secure_config
+    assert sorted(CONFIG_DIR.glob("*.json5")) == sorted(shipped)
 
 
 def test_router_config() -> None:

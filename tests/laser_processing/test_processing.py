@@ -15,6 +15,7 @@ from services.laser_processing import LaserParams, SpiralCenter, load_params, sp
 from services.laser_processing.processing import (
     GRID_MERGE_CLUSTERS,
     MARKER_NAMES,
+    blinded,
     cluster_labels,
     kept_beams,
     merge_clusters,
@@ -511,3 +512,16 @@ def test_os_beside_a_merged_pair_is_the_near_post():
     assert c.os == c.oc
     assert c.distance == pytest.approx(1.0 - POST_RADIUS_M, abs=0.01)
     assert c.distance >= FOOTPRINT_M
+
+
+def test_a_scan_of_zeros_is_blinded_but_open_space_is_not() -> None:
+    """Every beam at 0 (a covered laser) is no sight at all, refused by the node; every beam
+    inf (open space) or a few beams below the minimum (the robot's own body) are a picture."""
+    p = load_params()
+    assert blinded(np.zeros(666, np.float32), p)
+    assert blinded(np.full(666, p.range_min_valid_m, np.float32), p)
+    assert not blinded(np.full(666, np.inf, np.float32), p)
+    some = np.zeros(666, np.float32)
+    some[300] = 2.0
+    assert not blinded(some, p)
+    assert not blinded(np.full(666, np.nan, np.float32), p)
