@@ -49,6 +49,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("deploy.view", "a live Foxglove WebSocket view of a namespace (ws://HOST:8765)"),
     "replay": ("deploy.replay", "the controllers on a recorded run's sensor data (--check)"),
     "certs": ("deploy.certs", "a CA and a certificate per identity for up --secure (mTLS, ACL)"),
+    "faults": ("deploy.faults", "a kill or a hang of a service under up, and what the robot did"),
     "fuzz": ("deploy.fuzz", "random and mutated payloads into every decoder: only MessageError"),
 }
 

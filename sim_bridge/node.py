@@ -114,12 +114,19 @@ def build(
     )
 
     def on_cmd_vel(msg: Twist) -> None:
-        clamped = sim.set_cmd_vel(msg.linear.x, msg.angular.z)
+        stamp_s = None  # a ROS 2 Twist has no stamp: its age counts from its arrival
+        if robot_link is None:
+            stamp_s = msg.header.stamp.s
+            if stamp_s > sim.time_s + params.control_period_s:
+                raise ValueError(  # dropped and counted: not a command of this episode's
+                    f"stamped {stamp_s:.3f} s, ahead of the sim's clock ({sim.time_s:.3f} s)"
+                )
+        clamped = sim.set_cmd_vel(msg.linear.x, msg.angular.z, stamp_s)
         if clamped is not None:
             node.clamped.clamp(node.key("cmd_vel"), clamped)
         if robot_link is None:
             commands.cmd_vel_ns = msg.header.stamp.ns
-        else:  # a ROS 2 Twist has no stamp; the mixer sends one a tick, from tick 0
+        else:  # the mixer sends one a tick, from tick 0
             commands.cmd_vel_ns = commands.twists * period_ns
             commands.twists += 1
 

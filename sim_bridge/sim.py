@@ -137,10 +137,15 @@ class Simulation:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def set_cmd_vel(self, v_mps: float, omega_radps: float) -> str | None:
-        """The base's velocity command, arrived now (its age counts towards the timeout),
-        clamped to the base's limits; what was clamped, if anything."""
-        return self._base.command(v_mps, omega_radps, self.time_s)
+    def set_cmd_vel(
+        self, v_mps: float, omega_radps: float, stamp_s: float | None = None
+    ) -> str | None:
+        """The base's velocity command, clamped to the base's limits; what was clamped, if
+        anything. Its age counts towards the timeout from ``stamp_s`` (the sim time it was
+        computed at: a command that waited in a queue is that much older) or, without one,
+        from now."""
+        since_s = self.time_s if stamp_s is None else min(stamp_s, self.time_s)
+        return self._base.command(v_mps, omega_radps, since_s)
 
     def set_head_target(self, pan_rad: float, time_from_start_s: float = 0.0) -> str | None:
         """The head's pan target (rad), clamped to the pan limit, to reach

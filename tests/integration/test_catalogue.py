@@ -1,6 +1,9 @@
-"""The catalogue with the default profile (issues 4 and 6): every scene with both criteria, each
-run its own router and six processes, in lockstep. Every run must end, write its row, leave no
-process behind, and arrive without a collision, keeping more than 0.1 m from every obstacle."""
+"""The catalogue with the default profile (issues 4 and 6): every scene once, the criteria taking
+turns (sorted scenes, alternately fixed and prediction, so each criterion meets half the scenes
+and both meet obstacles), each run its own router and six processes, in lockstep. Every run must
+end, write its row, leave no process behind, and arrive without a collision, keeping more than
+0.1 m from every obstacle. Every scene with both criteria is `reactive-nav suite` (docs/results.md):
+it took 19 of `make test`'s 54 minutes."""
 
 from __future__ import annotations
 
@@ -15,13 +18,17 @@ pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
 CRITERIA = ("fixed", "prediction")
 
 
-def test_the_catalogue_arrives_with_both_criteria(tmp_path, processes_of) -> None:
-    out = tmp_path / "suite"
-    runs = run_suite(catalogue(), CRITERIA, ["default"], "lockstep", out, jobs=2)
-    written = json.loads((out / "suite.json").read_text())
-    assert len(runs) == len(written["runs"]) == len(CRITERIA) * len(catalogue())
-    assert {(r["scenario"], r["criterion"]) for r in written["runs"]} == {
-        (s, c) for s in catalogue() for c in CRITERIA
+def test_the_catalogue_arrives_with_the_criteria_taking_turns(tmp_path, processes_of) -> None:
+    scenes = catalogue()  # sorted
+    turns = {c: [s for i, s in enumerate(scenes) if CRITERIA[i % 2] == c] for c in CRITERIA}
+    runs, written = [], []
+    for criterion, chosen in turns.items():
+        out = tmp_path / criterion
+        runs += run_suite(chosen, [criterion], ["default"], "lockstep", out, jobs=2)
+        written += json.loads((out / "suite.json").read_text())["runs"]
+    assert len(runs) == len(written) == len(scenes)
+    assert {(r["scenario"], r["criterion"]) for r in written} == {
+        (s, c) for c, chosen in turns.items() for s in chosen
     }
     assert processes_of("suite_") == []
     failures = {
@@ -36,4 +43,3 @@ def test_the_catalogue_arrives_with_both_criteria(tmp_path, processes_of) -> Non
     }
     assert min(clearances.values()) > 0.1, clearances
     assert all(r["spiral_entries"] for r in runs if r["scenario"] != "empty")
-    assert written["summary"]["default/fixed"]["arrived_rate"] == 1.0

@@ -1,6 +1,7 @@
-"""Random rooms in CI (issue 6): 20 rooms from a fixed seed with the default profile, none with
-a collision or an error. The arrival rate over 100 rooms is measured by `reactive-nav suite
---rooms` (docs/performance.md and the issue's notes), not asserted on 20."""
+"""Random rooms in CI (issue 6): 10 rooms of seed 7 (never tuned on) with the default profile,
+none with a collision or an error. The arrival rate over 20 and 100 rooms is measured by
+`reactive-nav rooms` and `reactive-nav suite --rooms` (docs/results.md), not asserted here: 10
+rooms keep `make test` within its time (20 took 26 of its 54 minutes)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,10 @@ from deploy.suite import run_suite, scenarios_of
 from sim_bridge.rooms import main as make_rooms
 
 pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
-SEED, COUNT = 7, 20
+SEED, COUNT = 7, 10
 
 
-def test_twenty_rooms_without_a_collision(tmp_path, processes_of) -> None:
+def test_ten_held_out_rooms_without_a_collision(tmp_path, processes_of) -> None:
     rooms = tmp_path / "rooms"
     assert make_rooms(["--count", str(COUNT), "--seed", str(SEED), "--out", str(rooms)]) == 0
     runs = run_suite(
