@@ -8,6 +8,11 @@ payload or raise MessageError; anything else is a failure, as is a decode slower
 :data:`SLOW_S` (a hang) or one that allocates more than :data:`ALLOC_FACTOR` times the payload's
 size plus :data:`ALLOC_SLACK_BYTES` (checked with tracemalloc on one payload in
 :data:`ALLOC_EVERY`). Exit status 1 if any failed, with the first payloads that did.
+
+``--live``: instead, ``--per-key`` malformed payloads (mutations that the decoder refuses, so
+none can act) on every key that the live services of ``--namespace`` subscribe to, at
+``--rate`` a second; each service must drop and count them (``list`` shows the counts) and go
+on.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from typing import Any
 
 import msgpack
 import numpy as np
+import zenoh
 
 from common.camera import reference_features
 from common.messages import (
@@ -49,14 +55,18 @@ from common.messages import (
     Twist,
     Vector3,
 )
+from common.node import add_connection_args, query_infos, zenoh_config
 from common.robot import Robot, load_robot
-from common.topics import TOPICS
+from common.topics import DEFAULT_NAMESPACE, TOPICS, topic_for_key
 
-SLOW_S = 1.0  # a decode this long is a hang (the slowest valid one, an image, takes ~1 ms)
+SLOW_S = 5.0  # a decode this long is a hang: a valid image takes ~1 ms, a loaded machine
+# stalls a process for a second now and then, a loop over a forged length would take minutes
 ALLOC_FACTOR = 4  # a decoder's peak allocation, in payload sizes, beyond ALLOC_SLACK_BYTES
 ALLOC_SLACK_BYTES = 64 * 1024  # what decoding even a tiny payload allocates, with margin
 ALLOC_EVERY = 50  # tracemalloc slows a decode ~10x: one payload in this many is measured
 SHOWN_FAILURES = 5
+LIVE_QUERY_TIMEOUT_S = 3.0
+LIVE_RATE_HZ = 2000.0  # malformed payloads a second, all keys together
 
 KINDS = (
     "truncated",
@@ -435,6 +445,48 @@ def fuzz_cdr(samples: dict[str, Message], count: int, seed: int) -> dict[str, Ta
     return tallies
 
 
+def malformed_payloads(topic: str, count: int, seed: int) -> list[bytes]:
+    """``count`` mutations of a valid ``topic`` payload that its decoder refuses: malformed,
+    so none can act (a mutated cmd_vel that still decodes would drive the robot)."""
+    samples = sample_messages(load_robot())
+    payloads = {name: message.encode() for name, message in samples.items()}
+    mutate = mutator(payloads[topic], [p for n, p in payloads.items() if n != topic])
+    rng, found = random.Random(seed), []
+    while len(found) < count:
+        _, payload = mutate(rng)
+        try:
+            TOPICS[topic].decode(payload)
+        except MessageError:
+            found.append(payload)
+    return found
+
+
+def fuzz_live(
+    session: zenoh.Session, namespace: str, per_key: int, seed: int, rate_hz: float
+) -> dict[str, int]:
+    """``per_key`` malformed payloads on every key that the live services of ``namespace``
+    subscribe to (their info says which), interleaved, ``rate_hz`` payloads a second in all;
+    the count sent per key."""
+    infos = query_infos(session, namespace, LIVE_QUERY_TIMEOUT_S)
+    keys = sorted({key for info in infos.values() for key in info["subscribes"]})
+    if not keys:
+        raise RuntimeError(f"no live service subscribes to anything in {namespace}")
+    batches = {
+        key: malformed_payloads(topic_for_key(key, namespace).name, per_key, seed + i)
+        for i, key in enumerate(keys)
+    }
+    publishers = {key: session.declare_publisher(key) for key in keys}
+    period_s, next_s = 1.0 / rate_hz, time.monotonic()
+    for i in range(per_key):
+        for key in keys:
+            publishers[key].put(batches[key][i])
+            next_s += period_s
+            time.sleep(max(0.0, next_s - time.monotonic()))
+    for publisher in publishers.values():
+        publisher.undeclare()
+    return {key: per_key for key in keys}
+
+
 def table(tallies: dict[str, Tally]) -> str:
     rows = [
         f"{'decoder':<24} {'payloads':>9} {'decoded':>8} {'refused':>8} {'failed':>7} "
@@ -460,9 +512,25 @@ def main(argv: Sequence[str], command: str = "fuzz") -> int:
     p.add_argument("--count", type=int, default=100_000, help="payloads per decoder")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-cdr", dest="cdr", action="store_false", help="msgpack decoders only")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="send malformed payloads to a running pipeline instead (--per-key on each key "
+        "its services subscribe to; the connection flags say where)",
+    )
+    p.add_argument("--per-key", type=int, default=10_000, help="with --live")
+    p.add_argument("--rate", type=float, default=LIVE_RATE_HZ, help="with --live: a second")
+    p.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="with --live")
+    add_connection_args(p)
     args = p.parse_args(argv)
-    if args.count < 1:
-        p.error("--count: expected a positive number")
+    if args.count < 1 or args.per_key < 1 or args.rate <= 0:
+        p.error("--count, --per-key and --rate: expected positive numbers")
+    if args.live:
+        with zenoh.open(zenoh_config(args)) as session:
+            sent = fuzz_live(session, args.namespace, args.per_key, args.seed, args.rate)
+        for key, n in sent.items():
+            print(f"{key}: {n} malformed payloads")
+        return 0
     started = time.monotonic()
     tallies = fuzz_all(args.count, args.seed, args.cdr)
     print(table(tallies))

@@ -98,11 +98,11 @@ class Recorder:
                 if topic != "spiral_center"
             },
         }
+        self.record.stage_wall = {stage: {} for stage in STAGE_TOPICS}  # before any sample
         self._subs = [
             session.declare_subscriber(TOPICS[topic].key(namespace), self._wrap(topic, handler))
             for topic, handler in handlers.items()
         ]
-        self.record.stage_wall = {stage: {} for stage in STAGE_TOPICS}
 
     def _wrap(self, topic: str, handler: Callable[[Any, float], None]):
         spec = TOPICS[topic]
