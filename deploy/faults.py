@@ -32,7 +32,7 @@ from typing import Any
 
 import zenoh
 
-from common.liveliness import Liveliness
+from common.topics import liveliness_key
 from deploy import supervise
 from deploy.launch import LOOPBACK, client_config, free_port
 from deploy.record import Recorder, contact_episodes
@@ -46,6 +46,7 @@ STILL_MPS, STILL_RADPS = 0.02, 0.05  # the base stands still below these
 REACH_TIMEOUT_S = 120.0  # wall: the sim reaching the fault's time (startup, a slow machine)
 BACK_TIMEOUT_S = 60.0  # wall: the service back after the fault
 POLL_S = 0.05
+TOKEN_QUERY_S = 1.0
 FAULT = re.compile(r"^(?P<kind>\w+):(?P<target>\w+)@(?P<at>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$")
 DEFAULT_AT_S = 15.0  # armchair: the robot is driving (its spiral starts near 10 s)
 SCENARIO = "armchair"
@@ -132,18 +133,32 @@ def inject(fault: Fault, pid: int) -> threading.Timer | None:
     return timer
 
 
+def holds_token(session: zenoh.Session, namespace: str, name: str) -> bool:
+    """Whether ``name``'s liveliness token is held now, by a query: a subscriber's view can
+    take a dead process's late DELETE for the restarted one's (the same key)."""
+    replies = session.liveliness().get(liveliness_key(namespace, name), timeout=TOKEN_QUERY_S)
+    return any(reply.ok is not None for reply in replies)
+
+
 def wait_back(
-    fault: Fault, run_dir: supervise.RunDir, liveliness: Liveliness, old_pid: int, since: float
+    fault: Fault,
+    run_dir: supervise.RunDir,
+    session: zenoh.Session,
+    namespace: str,
+    old_pid: int,
+    since: float,
 ) -> float | None:
     """Wall seconds from ``since`` until the service holds its token again (after a kill, in a
     new process; after a hang, once continued); None after :data:`BACK_TIMEOUT_S`."""
     deadline = since + BACK_TIMEOUT_S
     if fault.kind == "hang":
         time.sleep(max(0.0, since + fault.duration_s - time.monotonic()))
+    restarted = fault.kind == "hang"
     while time.monotonic() < deadline:
-        state = supervise.status(run_dir).programs.get(fault.target)
-        restarted = state is not None and state.pid not in (None, old_pid)
-        if (fault.kind == "hang" or restarted) and fault.target in liveliness.alive:
+        if not restarted:
+            state = supervise.status(run_dir).programs.get(fault.target)
+            restarted = state is not None and state.pid not in (None, old_pid)
+        if restarted and holds_token(session, namespace, fault.target):
             return round(time.monotonic() - since, 3)
         time.sleep(POLL_S)
     return None
@@ -165,7 +180,6 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
         with zenoh.open(client_config(deployment.join)) as session:
             wake = threading.Event()
             recorder = Recorder(session, namespace, on_change=wake.set)
-            liveliness = Liveliness(session, namespace)
             pid = _pid(run_dir, fault.target)  # now: supervisorctl takes ~0.3 s to answer
             deadline = time.monotonic() + REACH_TIMEOUT_S
             while recorder.snapshot()["t"] < fault.at_s:
@@ -176,13 +190,12 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
             since = time.monotonic()
             timer = inject(fault, pid)
             fault_t = recorder.snapshot()["t"]
-            back = wait_back(fault, run_dir, liveliness, pid, since)
+            back = wait_back(fault, run_dir, session, namespace, pid, since)
             outcome = None
             while outcome is None:
                 wake.wait(0.5)
                 wake.clear()
                 outcome = outcome_of(recorder.snapshot(), timeout_s)
-            liveliness.close()
             recorder.close()
         record = recorder.record
         sim_dies = fault.target == "sim"  # the robot itself: its record after is another's
