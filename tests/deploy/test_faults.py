@@ -67,11 +67,14 @@ def test_the_first_zero_command_after_the_fault() -> None:
 
 
 @pytest.mark.xdist_group("pipeline")  # real processes: one pipeline at a time
-def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(tmp_path) -> None:
+def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
     """The CI subset of the fault table (docs/reliability.md has all twelve): the mixer
-    SIGKILLed under `up`, in realtime, on the lightest scene."""
+    SIGKILLed under `up`, in realtime, on the lightest scene. (A short directory: supervisord's
+    unix socket path must fit in 107 bytes.)"""
     robot = load_robot()
-    result = run_fault("empty", Fault.parse("kill:mixer@4"), tmp_path)
+    result = run_fault("empty", Fault.parse("kill:mixer@4"), tmp_path_factory.mktemp("fault"))
     assert result.error is None
     assert (result.outcome, result.collisions) == ("arrived", 0)
     # the sim's cmd_vel timeout, then braking from full speed at the base's deceleration
