@@ -14,8 +14,9 @@ Who may do what (a subject is a certificate's common name, deploy/certs.py):
 - the launcher (``up``) and the viewer (a laptop: ``list``, ``echo``, ``hz``, ``view``,
   ``record``) put nothing.
 
-A denied put is dropped by the router without a word to the publisher (SPEC §8): the viewer's
-``cmd_vel`` never reaches the sim. Pure: configurations as dicts, written by the callers.
+A denied put is dropped by the router without a word to the publisher
+(docs/design.md#transport): the viewer's ``cmd_vel`` never reaches the sim. Pure:
+configurations as dicts, written by the callers.
 """
 
 from __future__ import annotations
