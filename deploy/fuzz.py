@@ -445,11 +445,12 @@ def fuzz_cdr(samples: dict[str, Message], count: int, seed: int) -> dict[str, Ta
     return tallies
 
 
-def malformed_payloads(topic: str, count: int, seed: int) -> list[bytes]:
-    """``count`` mutations of a valid ``topic`` payload that its decoder refuses: malformed,
-    so none can act (a mutated cmd_vel that still decodes would drive the robot)."""
-    samples = sample_messages(load_robot())
-    payloads = {name: message.encode() for name, message in samples.items()}
+def malformed_payloads(
+    topic: str, count: int, seed: int, payloads: dict[str, bytes]
+) -> list[bytes]:
+    """``count`` mutations of ``topic``'s valid payload in ``payloads`` (every topic's) that its
+    decoder refuses: malformed, so none can act (a mutated cmd_vel that still decodes would
+    drive the robot)."""
     mutate = mutator(payloads[topic], [p for n, p in payloads.items() if n != topic])
     rng, found = random.Random(seed), []
     while len(found) < count:
@@ -471,8 +472,9 @@ def fuzz_live(
     keys = sorted({key for info in infos.values() for key in info["subscribes"]})
     if not keys:
         raise RuntimeError(f"no live service subscribes to anything in {namespace}")
+    payloads = {name: m.encode() for name, m in sample_messages(load_robot()).items()}
     batches = {
-        key: malformed_payloads(topic_for_key(key, namespace).name, per_key, seed + i)
+        key: malformed_payloads(topic_for_key(key, namespace).name, per_key, seed + i, payloads)
         for i, key in enumerate(keys)
     }
     publishers = {key: session.declare_publisher(key) for key in keys}
