@@ -303,7 +303,7 @@ class Node:
 
     def publisher(self, topic: str, *, drop_when_congested: bool = False) -> Publisher:
         """An output. Publishers block rather than drop under congestion (lockstep and commands
-        must not lose messages) unless ``drop_when_congested`` (realtime images)."""
+        must not lose messages) unless ``drop_when_congested`` (the sim's outputs in realtime)."""
         spec = TOPICS[topic]
         congestion = (
             zenoh.CongestionControl.DROP if drop_when_congested else zenoh.CongestionControl.BLOCK

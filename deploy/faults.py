@@ -1,17 +1,21 @@
 """``reactive-nav faults``: a fault injected into the supervised deployment (``up``, realtime) at
 a sim time, and what the robot did (docs/reliability.md).
 
-``--fault KIND:SERVICE@T[+D]``: at sim time T (s), ``kill`` SIGKILLs the service's process (the
-supervisor starts it again), ``hang`` SIGSTOPs it and SIGCONTs it D s later (default
-:data:`HANG_S`). Each fault is its own run of the scenario, from ``up`` to ``down``; without
-``--fault``, the table: every service killed, then every service hung.
+``--fault KIND:TARGET@T[+D]``: at sim time T (s), ``kill:SERVICE`` SIGKILLs the service's
+process (the supervisor starts it again), ``hang:SERVICE`` SIGSTOPs it and SIGCONTs it D s later
+(default :data:`HANG_S`), ``break:network`` cuts every link for D s (default :data:`BREAK_S`):
+the services are then the router's clients, every message through it, and the router is
+SIGSTOPped and SIGCONTed. Each fault is its own run of the scenario, from ``up`` to ``down``;
+without ``--fault``, the table: every service killed, every service hung, one break.
 
-For each: when the fault happened (sim time), when the mixer first commanded zero after it and
-when the base stood still (from the truth: |v| < :data:`STILL_MPS`, |ω| < :data:`STILL_RADPS`),
-when the service was back (its liveliness token held again, by a new process after a kill),
-and the outcome (arrived, collision, timeout, target lost). A killed or hung sim is the robot
-itself: its base stops with it, and a killed one starts a new episode, which the controllers
-must drive. Written to ``OUT/faults.json`` and printed as a table.
+For each: when the fault happened (sim time), when the mixer first commanded zero after it,
+when the sim found its command stale and began to brake (its log), when the base stood still
+(from the truth: |v| < :data:`STILL_MPS`, |ω| < :data:`STILL_RADPS`), when supervisord spawned
+a killed service again (its log), when the service was back (its liveliness token put again,
+by a new process after a kill; every service's after a break), and the outcome (arrived,
+collision, timeout, target lost). A killed or hung sim is the robot itself: its base stops
+with it, and a killed one starts a new episode, which the controllers must drive. Written to
+``OUT/faults.json`` and printed as a table; each run's trace.csv beside its logs.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import time
 import uuid
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -35,17 +40,24 @@ import zenoh
 from common.topics import liveliness_key
 from deploy import supervise
 from deploy.launch import LOOPBACK, client_config, free_port
-from deploy.record import Recorder, contact_episodes
+from deploy.record import Recorder, contact_episodes, write_trace
 from deploy.run import outcome_of
 from deploy.services import SERVICE_MODULES
 from sim_bridge.scenario import load_scenario, resolve
 
-KINDS = ("kill", "hang")
+KINDS = ("kill", "hang", "break")
 HANG_S = 3.0  # a hang longer than the services' lease (2 s): their tokens go, then come back
+BREAK_S = 2.0  # the issue's network break
+NETWORK = "network"  # break's target: the router stopped, every service its client
 STILL_MPS, STILL_RADPS = 0.02, 0.05  # the base stands still below these
 REACH_TIMEOUT_S = 120.0  # wall: the sim reaching the fault's time (startup, a slow machine)
 BACK_TIMEOUT_S = 60.0  # wall: the service back after the fault
 POLL_S = 0.05
+TRUTH_GAP_S = 0.1  # truth rows further apart than this (sim s): some were lost
+SPAWNED_LINE = re.compile(
+    r"^(?P<stamp>\S+ \S+) INFO spawned: '(?P<name>\w+)' with pid", re.MULTILINE
+)
+STALE_LINE = re.compile(r"cmd_vel stale at t=(?P<t>[0-9.]+) s")
 TOKEN_QUERY_S = 1.0
 FAULT = re.compile(r"^(?P<kind>\w+):(?P<target>\w+)@(?P<at>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$")
 DEFAULT_AT_S = 15.0  # armchair: the robot is driving (its spiral starts near 10 s)
@@ -64,28 +76,39 @@ class Fault:
         """``KIND:SERVICE@T[+D]``; ValueError naming what is wrong."""
         match = FAULT.match(text)
         if match is None:
-            raise ValueError(f"--fault {text!r}: expected KIND:SERVICE@T[+D], e.g. kill:mixer@20")
+            raise ValueError(f"--fault {text!r}: expected KIND:TARGET@T[+D], e.g. kill:mixer@20")
         kind, target = match["kind"], match["target"]
         if kind not in KINDS:
             raise ValueError(f"--fault {text!r}: kind {kind!r}: expected one of {KINDS}")
-        if target not in SERVICE_MODULES:
-            raise ValueError(f"--fault {text!r}: {target!r} is not one of {SERVICE_MODULES}")
+        targets = (NETWORK,) if kind == "break" else SERVICE_MODULES
+        if target not in targets:
+            raise ValueError(f"--fault {text!r}: {kind} takes one of {targets}, not {target!r}")
         if kind == "kill" and match["dur"] is not None:
             raise ValueError(f"--fault {text!r}: a kill has no duration")
-        duration = float(match["dur"]) if match["dur"] is not None else HANG_S
-        return cls(kind, target, float(match["at"]), duration if kind == "hang" else 0.0)
+        duration = float(match["dur"]) if match["dur"] is not None else DURATION_S[kind]
+        return cls(kind, target, float(match["at"]), duration)
 
     def __str__(self) -> str:
-        tail = f"+{self.duration_s:g}" if self.kind == "hang" else ""
+        tail = f"+{self.duration_s:g}" if self.lasts else ""
         return f"{self.kind}:{self.target}@{self.at_s:g}{tail}"
+
+    @property
+    def lasts(self) -> bool:
+        """Whether it ends by itself (SIGCONT after its duration), not by a restart."""
+        return self.kind != "kill"
+
+
+DURATION_S = {"kill": 0.0, "hang": HANG_S, "break": BREAK_S}
 
 
 def table_faults(at_s: float = DEFAULT_AT_S) -> list[Fault]:
-    return [
-        Fault(kind, name, at_s, HANG_S if kind == "hang" else 0.0)
-        for kind in KINDS
+    """Every service killed, every service hung, and one network break."""
+    faults = [
+        Fault(kind, name, at_s, DURATION_S[kind])
+        for kind in ("kill", "hang")
         for name in SERVICE_MODULES
     ]
+    return [*faults, Fault("break", NETWORK, at_s, BREAK_S)]
 
 
 @dataclass
@@ -93,7 +116,9 @@ class FaultResult:
     fault: str
     fault_t_s: float | None  # sim time it was injected at
     zero_command_after_s: float | None  # the mixer's first zero cmd_vel after it (sim s)
+    stale_after_s: float | None  # the sim's cmd_vel timeout began to brake (sim s; its log)
     still_after_s: float | None  # the base stood still (sim s after the fault)
+    restarted_after_s: float | None  # a kill: supervisord spawned it again (wall s after)
     back_after_s: float | None  # the service held its token again (wall s after the fault)
     outcome: str
     collisions: int
@@ -108,10 +133,40 @@ def first_zero_command(commands: Sequence[tuple], t0: float) -> float | None:
 
 def first_still(truth: Sequence[tuple], t0: float) -> float | None:
     """Sim seconds from ``t0`` to the first truth row at or after it with the base still
-    (its velocity, the row's 6th and 7th values, below the still thresholds)."""
+    (its velocity, the row's 6th and 7th values, below the still thresholds); None if it
+    never was, or if rows are missing before it (a cut network drops the sim's truth: the
+    first row after the gap would overstate the time)."""
+    last = None
     for t, *_, v, omega, _clearance, _contacts in truth:
-        if t >= t0 and abs(v) < STILL_MPS and abs(omega) < STILL_RADPS:
+        if t < t0:
+            last = t
+            continue
+        if last is not None and t - last > TRUTH_GAP_S:
+            return None
+        last = t
+        if abs(v) < STILL_MPS and abs(omega) < STILL_RADPS:
             return round(t - t0, 3)
+    return None
+
+
+def first_spawn(supervisord_log: str, name: str, since_epoch_s: float) -> float | None:
+    """Wall seconds from ``since_epoch_s`` (time.time()) to supervisord's first "spawned" line
+    for ``name`` at or after it: when the supervisor started the service again."""
+    for match in SPAWNED_LINE.finditer(supervisord_log):
+        if match["name"] != name:
+            continue
+        stamp = datetime.strptime(match["stamp"], "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        if stamp >= since_epoch_s:
+            return round(stamp - since_epoch_s, 3)
+    return None
+
+
+def first_stale(sim_log: str, t0: float) -> float | None:
+    """Sim seconds from ``t0`` to the first time the sim found its cmd_vel stale and began to
+    brake, by its own log (sim_bridge/node.py ``CommandWatch``), which no network cut loses."""
+    for match in STALE_LINE.finditer(sim_log):
+        if float(match["t"]) >= t0:
+            return round(float(match["t"]) - t0, 3)
     return None
 
 
@@ -140,26 +195,66 @@ def holds_token(session: zenoh.Session, namespace: str, name: str) -> bool:
     return any(reply.ok is not None for reply in replies)
 
 
+class TokenPuts:
+    """When each service's liveliness token was put (wall, monotonic): after a fault, the
+    first put is the restarted or continued process's, whatever DELETE comes late."""
+
+    def __init__(self, session: zenoh.Session, namespace: str) -> None:
+        self._prefix = liveliness_key(namespace, "")
+        self._puts: dict[str, list[float]] = {}
+        self._lock = threading.Lock()
+        self._sub = session.liveliness().declare_subscriber(
+            liveliness_key(namespace, "*"), self._on_token
+        )
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            with self._lock:
+                self._puts.setdefault(str(sample.key_expr)[len(self._prefix) :], []).append(
+                    time.monotonic()
+                )
+
+    def first_after(self, name: str, since: float) -> float | None:
+        with self._lock:
+            return next((t for t in self._puts.get(name, ()) if t >= since), None)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
 def wait_back(
     fault: Fault,
     run_dir: supervise.RunDir,
     session: zenoh.Session,
+    puts: TokenPuts,
     namespace: str,
     old_pid: int,
     since: float,
 ) -> float | None:
     """Wall seconds from ``since`` until the service holds its token again (after a kill, in a
-    new process; after a hang, once continued); None after :data:`BACK_TIMEOUT_S`."""
+    new process; after a hang, once continued; after a break, every service, once the router
+    is continued): the first put of its token after that, or, if the token never went (a
+    hang within the lease), the query that finds it held; None after :data:`BACK_TIMEOUT_S`."""
     deadline = since + BACK_TIMEOUT_S
-    if fault.kind == "hang":
-        time.sleep(max(0.0, since + fault.duration_s - time.monotonic()))
-    restarted = fault.kind == "hang"
+    resumed = since + fault.duration_s if fault.lasts else since
+    time.sleep(max(0.0, resumed - time.monotonic()))
+    names = SERVICE_MODULES if fault.target == NETWORK else (fault.target,)
+    back: dict[str, float] = {}
+    restarted = fault.lasts
     while time.monotonic() < deadline:
+        for name in set(names) - set(back):
+            put = puts.first_after(name, since if fault.kind == "kill" else resumed)
+            if put is not None:
+                back[name] = put
         if not restarted:
             state = supervise.status(run_dir).programs.get(fault.target)
             restarted = state is not None and state.pid not in (None, old_pid)
-        if restarted and holds_token(session, namespace, fault.target):
-            return round(time.monotonic() - since, 3)
+        if restarted:
+            for name in set(names) - set(back):
+                if holds_token(session, namespace, name):
+                    back[name] = time.monotonic()
+        if len(back) == len(names):
+            return round(max(back.values()) - since, 3)
         time.sleep(POLL_S)
     return None
 
@@ -170,7 +265,12 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
     timeout_s = load_scenario(scenario_file).timeout_s
     namespace = f"fault_{uuid.uuid4().hex[:8]}"
     deployment = supervise.Deployment(
-        scenario_file, namespace=namespace, port=free_port(), host=LOOPBACK, clock="realtime"
+        scenario_file,
+        namespace=namespace,
+        port=free_port(),
+        host=LOOPBACK,
+        clock="realtime",
+        clients=fault.target == NETWORK,  # the router then carries every message: stop it
     )
     run_dir = supervise.RunDir(out / str(fault).replace(":", "_").replace("@", "_at_"))
     supervise.up(deployment, run_dir)
@@ -180,37 +280,48 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
         with zenoh.open(client_config(deployment.join)) as session:
             wake = threading.Event()
             recorder = Recorder(session, namespace, on_change=wake.set)
-            pid = _pid(run_dir, fault.target)  # now: supervisorctl takes ~0.3 s to answer
+            puts = TokenPuts(session, namespace)
+            target = supervise.ROUTER if fault.target == NETWORK else fault.target
+            pid = _pid(run_dir, target)  # now: supervisorctl takes ~0.3 s to answer
             deadline = time.monotonic() + REACH_TIMEOUT_S
             while recorder.snapshot()["t"] < fault.at_s:
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"the sim did not reach t = {fault.at_s} s")
                 wake.wait(POLL_S)
                 wake.clear()
-            since = time.monotonic()
+            since, since_epoch = time.monotonic(), time.time()
             timer = inject(fault, pid)
             fault_t = recorder.snapshot()["t"]
-            back = wait_back(fault, run_dir, session, namespace, pid, since)
+            back = wait_back(fault, run_dir, session, puts, namespace, pid, since)
+            puts.close()
             outcome = None
             while outcome is None:
                 wake.wait(0.5)
                 wake.clear()
                 outcome = outcome_of(recorder.snapshot(), timeout_s)
             recorder.close()
+        restarted = (
+            first_spawn(run_dir.log.read_text(), fault.target, since_epoch)
+            if fault.kind == "kill"
+            else None
+        )
         record = recorder.record
+        write_trace(run_dir.root / "trace.csv", record)
         sim_dies = fault.target == "sim"  # the robot itself: its record after is another's
         return FaultResult(
             str(fault),
             fault_t,
             None if sim_dies else first_zero_command(record.commands, fault_t),
+            None if sim_dies else first_stale(run_dir.program_log("sim").read_text(), fault_t),
             None if sim_dies else first_still(record.truth, fault_t),
+            restarted,
             back,
             outcome,
             contact_episodes(record.truth),
             record.arrived_t,
         )
     except (RuntimeError, supervise.DeployError) as exc:
-        return FaultResult(str(fault), fault_t, None, None, back, "error", 0, None, str(exc))
+        return FaultResult(str(fault), fault_t, None, None, None, back, "error", 0, None, str(exc))
     finally:
         if timer is not None:
             timer.join()
@@ -221,12 +332,17 @@ def table(results: Sequence[FaultResult]) -> str:
     def show(value: Any) -> str:
         return "-" if value is None else f"{value:g}" if isinstance(value, float) else str(value)
 
-    header = "fault                   t (s)  zero cmd  still   back   outcome   collisions  t_goal"
+    header = (
+        "fault                   t (s)  zero cmd  stale  still  spawned   back   outcome   "
+        "collisions  t_goal"
+    )
     rows = [header]
     for r in results:
         rows.append(
             f"{r.fault:<22} {show(r.fault_t_s):>6} {show(r.zero_command_after_s):>9} "
-            f"{show(r.still_after_s):>6} {show(r.back_after_s):>6}   {r.outcome:<9} "
+            f"{show(r.stale_after_s):>6} {show(r.still_after_s):>6} "
+            f"{show(r.restarted_after_s):>8} {show(r.back_after_s):>6}"
+            f"   {r.outcome:<9} "
             f"{r.collisions:>10}  {show(r.t_goal_s):>6}" + (f"  ({r.error})" if r.error else "")
         )
     return "\n".join(rows)
@@ -239,7 +355,7 @@ def main(argv: Sequence[str], command: str = "faults") -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenario", default=SCENARIO, metavar="NAME|FILE")
-    p.add_argument("--fault", action="append", default=[], metavar="KIND:SERVICE@T[+D]")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@T[+D]")
     p.add_argument("--out", type=Path, default=Path("out") / "faults")
     args = p.parse_args(argv)
     try:

@@ -141,10 +141,18 @@ class Deployment:
     services: tuple[str, ...] = tuple(SERVICE_MODULES)
     overrides: tuple[str, ...] = ()  # SERVICE.NAME=VALUE
     certs: Path | None = None  # --secure: TLS, mTLS and the ACL with these (deploy/certs.py)
+    clients: bool = False  # --clients: every service a client, every message through the router
 
     @property
     def hosts_router(self) -> bool:
         return self.connect is None
+
+    @property
+    def link(self) -> str:
+        """How the services join: peers of each other on the router's host, clients of the
+        router otherwise (another host, the secure deployment, or asked for)."""
+        one_host_peers = self.hosts_router and self.certs is None and not self.clients
+        return "peer" if one_host_peers else "client"
 
     @property
     def router_listen(self) -> str:
@@ -269,12 +277,11 @@ def program_commands(
     """Each program's command line, the router first and the sim last (start order). Secure,
     every service is a client of the router with its own identity's configuration."""
     by_service = split_overrides(deployment.overrides)
-    link = "peer" if deployment.hosts_router and deployment.certs is None else "client"
 
     def zenoh_file(name: str) -> Path:
         if deployment.certs is not None:
             return deployment.certs / f"{name}.json5"
-        return ONE_HOST_CONFIG if deployment.hosts_router else MULTI_HOST_CONFIG
+        return ONE_HOST_CONFIG if deployment.link == "peer" else MULTI_HOST_CONFIG
 
     extra = {
         name: ["--config", str(zenoh_file(name)), *flags]
@@ -302,7 +309,7 @@ def program_commands(
                 deployment.profile,
                 by_service[name],
                 extra[name],
-                link=link,
+                link=deployment.link,
             )
     return commands
 
@@ -551,6 +558,12 @@ def up_parser(command: str) -> argparse.ArgumentParser:
         "access control that lets each put only its own keys (the mixer alone drives); "
         "CERTS from `reactive-nav certs CERTS` (docs/security.md)",
     )
+    parser.add_argument(
+        "--clients",
+        action="store_true",
+        help="every service a client of the router, every message through it, as on several "
+        "hosts (default on one host: peers that talk directly once the router introduced them)",
+    )
     _run_dir_arg(parser)
     return parser
 
@@ -573,6 +586,7 @@ def main_up(argv: Sequence[str], command: str) -> int:
             tuple(n for n in (*SERVICE_MODULES, *OPTIONAL_MODULES) if n in args.services),
             tuple(args.overrides),
             None if args.secure is None else args.secure.resolve(),
+            args.clients,
         )
         deployment.check_secure()
         check_parameters(deployment.overrides, deployment.profile, deployment.services)

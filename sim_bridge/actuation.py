@@ -56,12 +56,19 @@ class BaseDrive:
             ("v", v_mps, self._target[0], "m/s"), ("ω", omega_radps, self._target[1], "rad/s")
         )
 
+    @property
+    def stamp_s(self) -> float:
+        """The sim time the last command counts from (-inf before the first)."""
+        return self._stamp_s
+
+    def stale(self, time_s: float) -> bool:
+        """Whether the last command is older than the timeout at ``time_s`` (or there is none)."""
+        return time_s - self._stamp_s > self._robot.cmd_vel_timeout_s
+
     def target(self, time_s: float) -> tuple[float, float]:
         """The (v, ω) the base heads for at sim time ``time_s``: zero when the command is
         stale."""
-        if time_s - self._stamp_s > self._robot.cmd_vel_timeout_s:
-            return 0.0, 0.0
-        return self._target
+        return (0.0, 0.0) if self.stale(time_s) else self._target
 
     def update(self, time_s: float, dt_s: float) -> tuple[float, float]:
         """Advance the commanded velocity by one tick of ``dt_s`` starting at ``time_s``;

@@ -88,16 +88,16 @@ def build(
         scenario, robot, params, depth=params.depth_camera, defer_render=params.render_worker
     )
     commands = Commands()
+    # Realtime, the robot's loop never waits on the network (a cut link would freeze it, its
+    # cmd_vel timeout with it): what cannot be sent is dropped. Lockstep loses nothing.
+    drop = not node.lockstep
     out: dict[str, Callable[[Message], None]] = {
-        "clock": node.publisher("clock").put,
-        "scan": node.publisher("scan").put,
-        # Realtime: a late frame is worth less than the next one; lockstep loses nothing.
-        "image": node.publisher("image", drop_when_congested=not node.lockstep).put,
-        "joint_states": node.publisher("joint_states").put,
-        "truth": node.publisher("truth").put,
+        name: node.publisher(name, drop_when_congested=drop).put
+        for name in ("clock", "scan", "image", "joint_states", "truth")
     }
     if params.depth_camera:
-        out["depth"] = node.publisher("depth", drop_when_congested=not node.lockstep).put
+        out["depth"] = node.publisher("depth", drop_when_congested=drop).put
+    command_watch = CommandWatch(robot.cmd_vel_timeout_s)
     robot_link = Ros2Robot(node, params, out) if params.ros2 != "off" else None
     period_ns = round(params.control_period_s * 1e9)
     worker = (
@@ -208,6 +208,7 @@ def build(
                     node.dispatch(next_wall)
                     next_wall = max(next_wall, time.monotonic() - params.control_period_s)
                 tick = sim.step()
+                command_watch.check(sim)
         finally:
             if worker is not None:
                 worker.close()
@@ -222,6 +223,32 @@ def build(
         handlers = {"cmd_vel": on_cmd_vel, "head_command": on_head}
         robot_link.on_command = lambda name, msg: node.post(lambda: handlers[name](msg))
     return loop
+
+
+class CommandWatch:
+    """Logs when the base's command goes stale (the base brakes to a stop) and when commands
+    come again, at their sim times: the sim's own account of a stop, which a cut network
+    cannot lose."""
+
+    def __init__(self, timeout_s: float) -> None:
+        self._timeout_s = timeout_s
+        self._stale = True
+
+    def check(self, sim: Simulation) -> None:
+        stale, stamp_s = sim.cmd_vel_stale()
+        if stale == self._stale:
+            return
+        self._stale = stale
+        if stale:
+            log.warning(
+                "cmd_vel stale at t=%.3f s (the last counts from t=%.3f s; timeout %g s): "
+                "the base stops",
+                sim.time_s,
+                stamp_s,
+                self._timeout_s,
+            )
+        else:
+            log.info("cmd_vel at t=%.3f s: the base follows it", sim.time_s)
 
 
 class Ros2Robot:

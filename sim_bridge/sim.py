@@ -147,6 +147,11 @@ class Simulation:
         since_s = self.time_s if stamp_s is None else min(stamp_s, self.time_s)
         return self._base.command(v_mps, omega_radps, since_s)
 
+    def cmd_vel_stale(self) -> tuple[bool, float]:
+        """Whether the base's command is stale now (the base brakes to a stop), and the sim
+        time its last command counts from (-inf before the first)."""
+        return self._base.stale(self.time_s), self._base.stamp_s
+
     def set_head_target(self, pan_rad: float, time_from_start_s: float = 0.0) -> str | None:
         """The head's pan target (rad), clamped to the pan limit, to reach
         ``time_from_start_s`` from now (at once if 0: at the speed limit); what was clamped."""

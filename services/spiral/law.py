@@ -61,6 +61,20 @@ def latch(params: SpiralParams, d0: float, target_side: float = 1.0) -> SpiralLa
     return SpiralLatch(alpha_star, params.d_star_m, d0, params.v_mps, params.lambda_s)
 
 
+def latched(inputs: SpiralInputs, params: SpiralParams) -> tuple[SpiralLatch | None, bool]:
+    """The law to follow: latched afresh at every tick in IBVS mode (App. D), kept once the
+    mixer has left it; and whether it was latched now outside IBVS mode, at the current
+    distance as d(0): a spiral started mid-turn (restarted by its supervisor) would else
+    command zero until the mixer next chose IBVS, and the mixer waits on it."""
+    if not math.isfinite(inputs.d):
+        return inputs.law, False
+    if inputs.mode == MODE_IBVS:
+        return latch(params, inputs.d, target_side(inputs)), False
+    if inputs.law is None:
+        return latch(params, inputs.d, target_side(inputs)), True
+    return inputs.law, False
+
+
 def normalised_distance_error(d: float, d_star: float, d0: float) -> float:
     """ε = sign(d* - d)·min(|d* - d| / |d* - d(0)|, 1) (eq. 14); ±1 when d(0) = d*."""
     gap = abs(d_star - d0)

@@ -1,11 +1,12 @@
 """spiral: NS/spiral/center, NS/ibvs/vf, NS/joint_states and NS/mix/mode → NS/spiral/cmd
 ([v, ω, ω_p]: the spiral law for the base, the head law for the pan; App. D), stamped with the
-centre's stamp. The law latches d(0) and its parameters when the mixer leaves IBVS mode."""
+centre's stamp. The law latches d(0) and its parameters when the mixer leaves IBVS mode (or,
+restarted mid-turn, at its first centre)."""
 
 from __future__ import annotations
 
 import argparse
-import math
+import logging
 import sys
 
 import numpy as np
@@ -16,16 +17,16 @@ from common.lockstep import EVERY_TICK, SCAN, Need, on_scan
 from common.messages import Clock, Float32MultiArray, Int32, JointState
 from common.node import Node, Service, add_target_arg, restore_defaults, run_service
 from common.robot import load_robot
-from common.topics import MODE_IBVS
 from services.spiral.law import (
     PARAMS_FILE,
     SpiralInputs,
     SpiralParams,
-    latch,
+    latched,
     mean_column,
     spiral_command,
-    target_side,
 )
+
+log = logging.getLogger(__name__)
 
 
 def _features_lag(clock: Clock) -> int:
@@ -70,8 +71,11 @@ def build(node: Node, params: SpiralParams, args: argparse.Namespace) -> None:
         inputs.mode = msg.data
 
     def control() -> None:
-        if inputs.mode == MODE_IBVS and math.isfinite(inputs.d):
-            inputs.law = latch(params, inputs.d, target_side(inputs))  # App. D: in IBVS mode only
+        inputs.law, mid_turn = latched(inputs, params)
+        if mid_turn:
+            log.warning(
+                "in the mixer's spiral mode with no law latched: latched at d(0) = %.3f m", inputs.d
+            )
         cmd_out.put(Float32MultiArray(stamp[0], list(spiral_command(inputs, params, robot))))
 
     def new_episode() -> None:

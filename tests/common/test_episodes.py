@@ -6,10 +6,12 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
+from dataclasses import replace
 
 import pytest
 import zenoh
 
+from common import params
 from common.messages import (
     NS_PER_S,
     Clock,
@@ -24,11 +26,13 @@ from common.robot import load_robot
 from common.topics import MODE_IBVS, MODE_SPIRAL, TOPICS
 from deploy.launch import client_config
 from deploy.services import CONTROLLERS, service
+from services.spiral.law import PARAMS_FILE, SpiralInputs, SpiralParams, latch, spiral_command
 from sim_bridge.scenario import resolve
 
 WAIT_S = 10.0
 PERIOD_NS = 10_000_000
 ROBOT = load_robot()
+SPIRAL = params.load(SpiralParams, PARAMS_FILE)
 
 
 def built(name: str, session: zenoh.Session, namespace: str, clock_mode: str) -> Node:
@@ -58,8 +62,9 @@ def clock(ns: int) -> Clock:
 
 
 def test_the_spiral_forgets_its_latch_in_a_new_episode(router, namespace, client) -> None:
-    """Episode 1 latches d(0) in IBVS mode; the new episode begins in spiral mode without an
-    IBVS tick, so there is no law to follow yet: the command is zero, not the old law's."""
+    """Episode 1 latches d(0) = 3 m in IBVS mode; the new episode begins in spiral mode without
+    an IBVS tick, 1 m from its obstacle: the spiral latches afresh there (as one restarted
+    mid-turn does), and follows that law, not the old one's d(0)."""
     commands: dict[int, list[float]] = {}
     changed = threading.Condition()
 
@@ -78,15 +83,20 @@ def test_the_spiral_forgets_its_latch_in_a_new_episode(router, namespace, client
     joints = [ROBOT.head_pan_joint, ROBOT.head_tilt_joint]
     with zenoh.open(client_config(router)) as session:
         node = built("spiral", session, namespace, "realtime")
-        for ns, mode in ((100 * NS_PER_S, MODE_IBVS), (NS_PER_S, MODE_SPIRAL)):
+        for ns, mode, d in ((100 * NS_PER_S, MODE_IBVS, 3.0), (NS_PER_S, MODE_SPIRAL, 1.0)):
             header = Header.at(ns)
             node.deliver("clock", clock(ns))
             node.deliver("joint_states", JointState(header, joints, [0.0, 0.0]))
             node.deliver("vf", Float32MultiArray(header, [math.nan] * 8))
             node.deliver("mix_mode", Int32(header, mode))
-            node.deliver("spiral_center", Float32MultiArray(header, [1.0, 0.5]))
+            node.deliver("spiral_center", Float32MultiArray(header, [d, 0.5]))
         assert any(command_at(100 * NS_PER_S)), "episode 1 latched no law"
-        assert command_at(NS_PER_S) == [0.0, 0.0, 0.0]
+        now = SpiralInputs(d=1.0, theta=0.5, mode=MODE_SPIRAL)
+        fresh, old = (
+            spiral_command(replace(now, law=latch(SPIRAL, d0)), SPIRAL, ROBOT) for d0 in (1.0, 3.0)
+        )
+        assert fresh != old
+        assert command_at(NS_PER_S) == pytest.approx(list(fresh), abs=1e-6)
         assert node.episode == 1
         node.close()
     sub.undeclare()

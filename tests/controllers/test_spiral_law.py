@@ -8,6 +8,7 @@ import pytest
 
 from common import params
 from common.robot import load_robot
+from common.topics import MODE_IBVS
 from services.ibvs.law import robot_jacobian
 from services.spiral.law import (
     PARAMS_FILE,
@@ -16,6 +17,7 @@ from services.spiral.law import (
     alpha_d,
     head_omega,
     latch,
+    latched,
     normalised_distance_error,
     spiral_command,
     spiral_omega,
@@ -127,6 +129,19 @@ def test_spiral_command_saturates_omega_and_stands_without_obstacle() -> None:
     assert spiral_command(replace(near_and_ahead, d=math.nan), SPIRAL, robot) == (0.0, 0.0, 0.0)
     no_tag = replace(near_and_ahead, y0=None)
     assert spiral_command(no_tag, SPIRAL, robot)[2] == 0.0  # no features: the head holds
+
+
+def test_the_law_latches_in_ibvs_mode_and_a_restarted_spiral_latches_mid_turn() -> None:
+    ibvs = SpiralInputs(d=1.2, theta=0.3, mode=MODE_IBVS)
+    law, mid_turn = latched(ibvs, SPIRAL)
+    assert law == latch(SPIRAL, 1.2) and not mid_turn
+    turning = replace(ibvs, d=0.9, mode=MODE_IBVS + 1, law=law)
+    assert latched(turning, SPIRAL) == (law, False)  # kept: d(0) stays the entry distance
+    restarted = replace(turning, law=None)  # a new process, the mixer already turning
+    law, mid_turn = latched(restarted, SPIRAL)
+    assert law == latch(SPIRAL, 0.9) and mid_turn
+    assert spiral_command(replace(restarted, law=law), SPIRAL, load_robot())[0] == SPIRAL.v_mps
+    assert latched(replace(restarted, d=math.nan), SPIRAL) == (None, False)  # no centre yet
 
 
 def test_target_side_is_the_tags_bearing() -> None:

@@ -3,12 +3,17 @@ table's faults, and the times read off a record (the first zero command, the bas
 
 from __future__ import annotations
 
+from datetime import datetime
+
 import pytest
 
 from common.robot import load_robot
 from deploy.faults import (
+    BREAK_S,
     HANG_S,
     Fault,
+    first_spawn,
+    first_stale,
     first_still,
     first_zero_command,
     run_fault,
@@ -22,14 +27,16 @@ def test_a_fault_parses_and_prints_back() -> None:
     assert Fault.parse("hang:detector@15+3") == Fault("hang", "detector", 15.0, 3.0)
     assert Fault.parse("hang:sim@7.5") == Fault("hang", "sim", 7.5, HANG_S)
     assert str(Fault.parse("hang:detector@15+3")) == "hang:detector@15+3"
+    assert Fault.parse("break:network@15") == Fault("break", "network", 15.0, BREAK_S)
 
 
 @pytest.mark.parametrize(
     ("text", "says"),
     [
-        ("kill mixer", "expected KIND:SERVICE@T"),
+        ("kill mixer", "expected KIND:TARGET@T"),
         ("stop:mixer@2", "kind 'stop'"),
-        ("kill:router@2", "'router' is not one of"),
+        ("kill:router@2", "not 'router'"),
+        ("break:mixer@2", "break takes one of \\('network',\\)"),
         ("kill:mixer@2+3", "a kill has no duration"),
     ],
 )
@@ -38,11 +45,12 @@ def test_a_bad_fault_says_what_is_wrong(text: str, says: str) -> None:
         Fault.parse(text)
 
 
-def test_the_table_kills_then_hangs_every_service() -> None:
+def test_the_table_kills_then_hangs_every_service_then_breaks_the_network() -> None:
     faults = table_faults()
-    assert [f.target for f in faults] == [*SERVICE_MODULES, *SERVICE_MODULES]
+    assert [f.target for f in faults] == [*SERVICE_MODULES, *SERVICE_MODULES, "network"]
     assert {f.kind for f in faults[: len(SERVICE_MODULES)]} == {"kill"}
     assert all(f.duration_s == HANG_S for f in faults if f.kind == "hang")
+    assert faults[-1] == Fault("break", "network", faults[0].at_s, BREAK_S)
 
 
 def truth(t: float, v: float, omega: float) -> tuple:
@@ -50,14 +58,23 @@ def truth(t: float, v: float, omega: float) -> tuple:
 
 
 def test_the_base_is_still_at_the_first_slow_truth_after_the_fault() -> None:
-    rows = [
-        truth(9.9, 0.0, 0.0),
-        truth(10.0, 0.3, 0.1),
-        truth(10.4, 0.1, 0.0),
-        truth(10.8, 0.01, 0.0),
-    ]
-    assert first_still(rows, 10.0) == pytest.approx(0.8)
-    assert first_still(rows[:3], 10.0) is None  # it never stood still after
+    # a row every 0.05 s, braking from 0.3 m/s from t = 10.2 s at 0.5 m/s²
+    rows = [truth(round(9.9 + 0.05 * i, 2), 0.0 if i < 2 else 0.3, 0.0) for i in range(7)]
+    rows += [truth(round(10.25 + 0.05 * i, 2), 0.3 - 0.025 * (i + 1), 0.0) for i in range(12)]
+    assert first_still(rows, 10.0) == pytest.approx(0.8)  # 0.3 - 0.025·12 = 0 at 10.8
+    assert first_still(rows[:-1], 10.0) is None  # it never stood still after
+    lost = rows[:6] + rows[10:]  # rows 10.2-10.35 lost: the gap may hide a stop
+    assert first_still(lost, 10.0) is None
+
+
+def test_the_sim_log_says_when_the_base_began_to_brake() -> None:
+    log = (
+        "sim[1] INFO cmd_vel at t=0.110 s: the base follows it\n"
+        "sim[1] WARNING cmd_vel stale at t=3.020 s (the last counts from t=2.510 s; ...)\n"
+        "sim[1] WARNING cmd_vel stale at t=15.530 s (the last counts from t=15.020 s; ...)\n"
+    )
+    assert first_stale(log, 15.0) == pytest.approx(0.53)
+    assert first_stale(log, 16.0) is None
 
 
 def test_the_first_zero_command_after_the_fault() -> None:
@@ -66,11 +83,23 @@ def test_the_first_zero_command_after_the_fault() -> None:
     assert first_zero_command(commands[:2], 10.0) is None
 
 
+def test_supervisords_log_says_when_it_spawned_the_service_again() -> None:
+    log = (
+        "2026-12-17 03:49:05,126 INFO spawned: 'spiral' with pid 11581\n"
+        "2026-12-17 03:49:23,577 WARN exited: spiral (terminated by SIGKILL; not expected)\n"
+        "2026-12-17 03:49:23,600 INFO spawned: 'mixer' with pid 11733\n"
+        "2026-12-17 03:49:23,834 INFO spawned: 'spiral' with pid 11734\n"
+    )
+    killed = datetime(2026, 12, 17, 3, 49, 23, 500000).timestamp()
+    assert first_spawn(log, "spiral", killed) == pytest.approx(0.334)
+    assert first_spawn(log, "ibvs", killed) is None
+
+
 @pytest.mark.xdist_group("pipeline")  # real processes: one pipeline at a time
 def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
-    """The CI subset of the fault table (docs/reliability.md has all twelve): the mixer
+    """The CI subset of the fault table (docs/reliability.md has all thirteen): the mixer
     SIGKILLed under `up`, in realtime, on the lightest scene. (A short directory: supervisord's
     unix socket path must fit in 107 bytes.)"""
     robot = load_robot()
@@ -80,4 +109,24 @@ def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(
     # the sim's cmd_vel timeout, then braking from full speed at the base's deceleration
     bound_s = robot.cmd_vel_timeout_s + robot.max_linear_mps / robot.max_linear_accel_mps2
     assert result.still_after_s is not None and result.still_after_s <= bound_s
-    assert result.back_after_s is not None  # supervisord started it again, and it announced
+    # the sim's own account: braking began at the timeout (a tick's rounding)
+    assert result.stale_after_s is not None
+    assert result.stale_after_s <= robot.cmd_vel_timeout_s + 0.02
+    assert result.restarted_after_s is not None  # supervisord started it again
+    assert result.back_after_s is not None  # and it announced
+
+
+@pytest.mark.xdist_group("pipeline")
+def test_a_network_break_stops_the_base_and_the_run_goes_on(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """Every link cut for 2 s (the router stopped, every service its client): the sim, whose
+    loop no longer waits on the network, finds its command stale and brakes; when the router
+    goes on, every service holds its token again and the robot arrives."""
+    robot = load_robot()
+    result = run_fault("empty", Fault.parse("break:network@4+2"), tmp_path_factory.mktemp("f"))
+    assert result.error is None
+    assert (result.outcome, result.collisions) == ("arrived", 0)
+    assert result.stale_after_s is not None
+    assert result.stale_after_s <= robot.cmd_vel_timeout_s + 0.02
+    assert result.back_after_s is not None and result.back_after_s >= 2.0

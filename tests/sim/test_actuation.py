@@ -34,3 +34,12 @@ def test_a_head_target_past_the_joint_limit_is_clamped_and_said() -> None:
     assert said == f"pan 10 -> {ROBOT.head_pan_limit_rad:g} rad"
     assert head.command(-ROBOT.head_pan_limit_rad / 2) is None
     assert math.isclose(head.target_rad, -ROBOT.head_pan_limit_rad / 2)
+
+
+def test_a_command_goes_stale_after_the_timeout_from_its_stamp() -> None:
+    base = BaseDrive(ROBOT)
+    assert base.stale(0.0)  # none yet
+    base.command(0.3, 0.0, 1.0)
+    assert not base.stale(1.0 + ROBOT.cmd_vel_timeout_s)
+    assert base.stale(1.0 + ROBOT.cmd_vel_timeout_s + 0.01)
+    assert base.target(1.0 + ROBOT.cmd_vel_timeout_s + 0.01) == (0.0, 0.0)
