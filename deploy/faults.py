@@ -53,10 +53,15 @@ STILL_MPS, STILL_RADPS = 0.02, 0.05  # the base stands still below these
 REACH_TIMEOUT_S = 120.0  # wall: the sim reaching the fault's time (startup, a slow machine)
 BACK_TIMEOUT_S = 60.0  # wall: the service back after the fault
 POLL_S = 0.05
+STALE_WINDOW_S = 1.0  # sim s past the fault's end in which a stale command is its doing
 TRUTH_GAP_S = 0.1  # truth rows further apart than this (sim s): some were lost
 SPAWNED_LINE = re.compile(
     r"^(?P<stamp>\S+ \S+) INFO spawned: '(?P<name>\w+)' with pid", re.MULTILINE
 )
+READY_LINE = re.compile(
+    r"^(?P<stamp>\S+ \S+) (?P<name>\w+)\[\d+\] INFO (?P=name) ready on", re.MULTILINE
+)
+LOG_TIME = "%Y-%m-%d %H:%M:%S,%f"
 STALE_LINE = re.compile(r"cmd_vel stale at t=(?P<t>[0-9.]+) s")
 TOKEN_QUERY_S = 1.0
 FAULT = re.compile(r"^(?P<kind>\w+):(?P<target>\w+)@(?P<at>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$")
@@ -149,23 +154,42 @@ def first_still(truth: Sequence[tuple], t0: float) -> float | None:
     return None
 
 
+def log_time(stamp: str) -> float:
+    """A log line's time (supervisord's and the services' format) as time.time() counts."""
+    return datetime.strptime(stamp, LOG_TIME).timestamp()
+
+
 def first_spawn(supervisord_log: str, name: str, since_epoch_s: float) -> float | None:
     """Wall seconds from ``since_epoch_s`` (time.time()) to supervisord's first "spawned" line
     for ``name`` at or after it: when the supervisor started the service again."""
     for match in SPAWNED_LINE.finditer(supervisord_log):
         if match["name"] != name:
             continue
-        stamp = datetime.strptime(match["stamp"], "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        stamp = log_time(match["stamp"])
         if stamp >= since_epoch_s:
             return round(stamp - since_epoch_s, 3)
     return None
 
 
-def first_stale(sim_log: str, t0: float) -> float | None:
-    """Sim seconds from ``t0`` to the first time the sim found its cmd_vel stale and began to
-    brake, by its own log (sim_bridge/node.py ``CommandWatch``), which no network cut loses."""
+def first_ready(service_log: str, name: str, since_epoch_s: float) -> float | None:
+    """Wall seconds from ``since_epoch_s`` to the first "NAME ready" line of the service's log
+    at or after it: a restarted process serving (common/node.py logs it, then declares its
+    token)."""
+    for match in READY_LINE.finditer(service_log):
+        if match["name"] != name:
+            continue
+        stamp = log_time(match["stamp"])
+        if stamp >= since_epoch_s:
+            return round(stamp - since_epoch_s, 3)
+    return None
+
+
+def first_stale(sim_log: str, t0: float, within_s: float) -> float | None:
+    """Sim seconds from ``t0`` to the first time within ``within_s`` of it that the sim found
+    its cmd_vel stale and began to brake, by its own log (sim_bridge/node.py
+    ``CommandWatch``), which no network cut loses. (Later ones are not the fault's doing.)"""
     for match in STALE_LINE.finditer(sim_log):
-        if float(match["t"]) >= t0:
+        if t0 <= float(match["t"]) <= t0 + within_s:
             return round(float(match["t"]) - t0, 3)
     return None
 
@@ -228,31 +252,35 @@ def wait_back(
     session: zenoh.Session,
     puts: TokenPuts,
     namespace: str,
-    old_pid: int,
     since: float,
+    since_epoch: float,
 ) -> float | None:
-    """Wall seconds from ``since`` until the service holds its token again (after a kill, in a
-    new process; after a hang, once continued; after a break, every service, once the router
-    is continued): the first put of its token after that, or, if the token never went (a
-    hang within the lease), the query that finds it held; None after :data:`BACK_TIMEOUT_S`."""
+    """Wall seconds from ``since`` (monotonic; ``since_epoch`` the same instant by
+    time.time()) until the service serves again: after a kill, the new process's "ready" line
+    in its log (it declares its token next); after a hang, once continued, and after a break,
+    every service once the router is continued, the first put of its token after that, or,
+    if the token never went (within the lease), the query that finds it held. None after
+    :data:`BACK_TIMEOUT_S`."""
     deadline = since + BACK_TIMEOUT_S
-    resumed = since + fault.duration_s if fault.lasts else since
+    if fault.kind == "kill":
+        log = run_dir.program_log(fault.target)
+        while time.monotonic() < deadline:
+            ready = first_ready(log.read_text(), fault.target, since_epoch)
+            if ready is not None:
+                return ready
+            time.sleep(POLL_S)
+        return None
+    resumed = since + fault.duration_s
     time.sleep(max(0.0, resumed - time.monotonic()))
     names = SERVICE_MODULES if fault.target == NETWORK else (fault.target,)
     back: dict[str, float] = {}
-    restarted = fault.lasts
     while time.monotonic() < deadline:
         for name in set(names) - set(back):
-            put = puts.first_after(name, since if fault.kind == "kill" else resumed)
+            put = puts.first_after(name, resumed)
+            if put is None and holds_token(session, namespace, name):
+                put = time.monotonic()
             if put is not None:
                 back[name] = put
-        if not restarted:
-            state = supervise.status(run_dir).programs.get(fault.target)
-            restarted = state is not None and state.pid not in (None, old_pid)
-        if restarted:
-            for name in set(names) - set(back):
-                if holds_token(session, namespace, name):
-                    back[name] = time.monotonic()
         if len(back) == len(names):
             return round(max(back.values()) - since, 3)
         time.sleep(POLL_S)
@@ -292,7 +320,7 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
             since, since_epoch = time.monotonic(), time.time()
             timer = inject(fault, pid)
             fault_t = recorder.snapshot()["t"]
-            back = wait_back(fault, run_dir, session, puts, namespace, pid, since)
+            back = wait_back(fault, run_dir, session, puts, namespace, since, since_epoch)
             puts.close()
             outcome = None
             while outcome is None:
@@ -312,7 +340,13 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
             str(fault),
             fault_t,
             None if sim_dies else first_zero_command(record.commands, fault_t),
-            None if sim_dies else first_stale(run_dir.program_log("sim").read_text(), fault_t),
+            None
+            if sim_dies
+            else first_stale(
+                run_dir.program_log("sim").read_text(),
+                fault_t,
+                fault.duration_s + STALE_WINDOW_S,
+            ),
             None if sim_dies else first_still(record.truth, fault_t),
             restarted,
             back,

@@ -12,6 +12,7 @@ from deploy.faults import (
     BREAK_S,
     HANG_S,
     Fault,
+    first_ready,
     first_spawn,
     first_stale,
     first_still,
@@ -73,8 +74,19 @@ def test_the_sim_log_says_when_the_base_began_to_brake() -> None:
         "sim[1] WARNING cmd_vel stale at t=3.020 s (the last counts from t=2.510 s; ...)\n"
         "sim[1] WARNING cmd_vel stale at t=15.530 s (the last counts from t=15.020 s; ...)\n"
     )
-    assert first_stale(log, 15.0) == pytest.approx(0.53)
-    assert first_stale(log, 16.0) is None
+    assert first_stale(log, 15.0, 1.0) == pytest.approx(0.53)
+    assert first_stale(log, 16.0, 1.0) is None
+    assert first_stale(log, 2.0, 0.5) is None  # 3.02 s: not within 0.5 s of the fault
+
+
+def test_a_restarted_service_is_back_at_its_ready_line() -> None:
+    log = (
+        "2026-12-17 04:05:06,823 laser_processing[16277] INFO laser_processing ready on ns (x)\n"
+        "2026-12-17 04:05:26,551 laser_processing[16837] INFO laser_processing ready on ns (x)\n"
+    )
+    killed = datetime(2026, 12, 17, 4, 5, 23, 544000).timestamp()
+    assert first_ready(log, "laser_processing", killed) == pytest.approx(3.007)
+    assert first_ready(log, "mixer", killed) is None
 
 
 def test_the_first_zero_command_after_the_fault() -> None:
