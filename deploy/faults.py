@@ -382,6 +382,10 @@ def table(results: Sequence[FaultResult]) -> str:
     return "\n".join(rows)
 
 
+def _interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str], command: str = "faults") -> int:
     p = argparse.ArgumentParser(
         prog=f"reactive-nav {command}",
@@ -398,10 +402,16 @@ def main(argv: Sequence[str], command: str = "faults") -> int:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
+    # as Ctrl-C: the run's `finally` brings its deployment down (it outlived a killed `faults`)
+    signal.signal(signal.SIGTERM, _interrupt)
     results = []
-    for fault in faults:
-        results.append(run_fault(args.scenario, fault, args.out))
-        print(table(results[-1:]).splitlines()[-1], flush=True)
+    try:
+        for fault in faults:
+            results.append(run_fault(args.scenario, fault, args.out))
+            print(table(results[-1:]).splitlines()[-1], flush=True)
+    except KeyboardInterrupt:
+        print(f"reactive-nav {command}: interrupted; the deployment is down", file=sys.stderr)
+        return 130
     (args.out / "faults.json").write_text(json.dumps([asdict(r) for r in results], indent=2))
     print(table(results))
     ok = all(r.outcome == "arrived" and r.collisions == 0 for r in results)
