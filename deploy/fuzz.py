@@ -524,6 +524,9 @@ def main(argv: Sequence[str], command: str = "fuzz") -> int:
     p.add_argument("--rate", type=float, default=LIVE_RATE_HZ, help="with --live: a second")
     p.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="with --live")
     add_connection_args(p)
+    # a client, as `list` and `pub`: a peer that has just joined may not yet reach every
+    # queryable, and its info query then finds some services only (it fuzzed one's keys)
+    p.set_defaults(mode="client")
     args = p.parse_args(argv)
     if args.count < 1 or args.per_key < 1 or args.rate <= 0:
         p.error("--count, --per-key and --rate: expected positive numbers")
