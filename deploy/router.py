@@ -3,7 +3,11 @@ services run under supervisord or on several hosts (``reactive-nav run`` hosts i
 
 It listens on ``tcp/0.0.0.0:7447`` unless told otherwise, so services on other hosts and a laptop
 can join it, and never answers multicast scouting: everything joins it by an explicit endpoint
-(docs/design.md#transport). It runs until SIGINT or SIGTERM.
+(docs/design.md#transport). It logs each service's liveliness token as it comes and goes (a
+killed service's goes within milliseconds): the deployment's record of who died and came back.
+Under supervisord a log line also wakes its loop, which then starts a dead service again at
+once rather than at its next one-second poll, if it has reaped the child by then: so a token
+still gone :data:`RECHECK_S` later is said again. It runs until SIGINT or SIGTERM.
 """
 
 from __future__ import annotations
@@ -12,18 +16,21 @@ import argparse
 import json
 import logging
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
 import zenoh
 
 from common.node import configure_logging, install_stop_handlers
+from common.topics import liveliness_key
 
 log = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 CONFIG_DIR = Path(__file__).resolve().parent / "zenoh"
 ROUTER_CONFIG = CONFIG_DIR / "router.json5"
+RECHECK_S = 0.1  # a token gone is said again this much later if still gone (wakes supervisord)
 
 
 def router_config(listen: Sequence[str], config_file: Path | None = None) -> zenoh.Config:
@@ -35,6 +42,34 @@ def router_config(listen: Sequence[str], config_file: Path | None = None) -> zen
         conf.insert_json5("listen/endpoints", json.dumps(list(listen) or [DEFAULT_LISTEN]))
     conf.insert_json5("scouting/multicast/enabled", "false")
     return conf
+
+
+def log_liveliness(session: zenoh.Session) -> zenoh.Subscriber:
+    """Log every service token of every namespace as it is put and deleted, and again
+    :data:`RECHECK_S` after a delete if it has not been put since."""
+    puts: dict[str, int] = {}
+    lock = threading.Lock()
+
+    def still_gone(key: str, seen: int) -> None:
+        with lock:
+            if puts.get(key, 0) == seen:
+                log.info("%s: still gone after %g s", key, RECHECK_S)
+
+    def on_token(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        with lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                puts[key] = puts.get(key, 0) + 1
+            seen = puts.get(key, 0)
+        if sample.kind == zenoh.SampleKind.PUT:
+            log.info("%s: alive", key)
+            return
+        log.info("%s: gone", key)
+        timer = threading.Timer(RECHECK_S, still_gone, (key, seen))
+        timer.daemon = True
+        timer.start()
+
+    return session.liveliness().declare_subscriber(liveliness_key("**", "*"), on_token)
 
 
 def parse_args(argv: Sequence[str], command: str) -> argparse.Namespace:
@@ -74,7 +109,9 @@ def main(argv: Sequence[str], command: str = "router") -> int:
         return 1
     with session:
         log.info("router %s listening on %s", session.zid(), conf.get_json("listen/endpoints"))
+        tokens = log_liveliness(session)
         stop.wait()
+        tokens.undeclare()
     return 0
 
 

@@ -64,3 +64,31 @@ def test_router_routes_between_clients_until_signalled(namespace: str, stop: int
             proc.wait()
         assert proc.stderr is not None
         proc.stderr.close()
+
+
+def test_the_router_logs_tokens_coming_going_and_still_gone(namespace: str) -> None:
+    """A token's put and delete are said at once, and the delete again RECHECK_S later if no
+    put came (the line that wakes supervisord after it has reaped a dead child)."""
+    connect = endpoint(free_port())
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "deploy.cli", "router", "--listen", connect],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    key = liveliness_key(namespace, "a")
+    try:
+        wait_for_line(proc, "listening on", READY_TIMEOUT_S)
+        with zenoh.open(client_config(connect)) as session:
+            token = session.liveliness().declare_token(key)
+            assert f"{key}: alive" in wait_for_line(proc, key, ALIVE_TIMEOUT_S)
+            token.undeclare()
+            assert f"{key}: gone" in wait_for_line(proc, key, ALIVE_TIMEOUT_S)
+            assert "still gone after" in wait_for_line(proc, key, ALIVE_TIMEOUT_S)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=STOP_TIMEOUT_S) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        assert proc.stderr is not None
+        proc.stderr.close()
