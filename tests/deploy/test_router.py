@@ -8,6 +8,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 import zenoh
@@ -38,15 +40,28 @@ def wait_for_line(proc: subprocess.Popen[str], text: str, timeout_s: float) -> s
     raise AssertionError(f"no {text!r} from the router within {timeout_s} s")
 
 
-@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_router_routes_between_clients_until_signalled(namespace: str, stop: int) -> None:
-    connect = endpoint(free_port())
+@contextmanager
+def router_process(connect: str) -> Iterator[subprocess.Popen[str]]:
+    """`reactive-nav router` listening on ``connect``; killed at the end if still running."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "deploy.cli", "router", "--listen", connect],
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        assert proc.stderr is not None
+        proc.stderr.close()
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_router_routes_between_clients_until_signalled(namespace: str, stop: int) -> None:
+    connect = endpoint(free_port())
+    with router_process(connect) as proc:
         assert connect in wait_for_line(proc, "listening on", READY_TIMEOUT_S)
         with zenoh.open(client_config(connect)) as a, zenoh.open(client_config(connect)) as b:
             token = a.liveliness().declare_token(liveliness_key(namespace, "a"))
@@ -58,25 +73,14 @@ def test_router_routes_between_clients_until_signalled(namespace: str, stop: int
                 token.undeclare()
         proc.send_signal(stop)
         assert proc.wait(timeout=STOP_TIMEOUT_S) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        assert proc.stderr is not None
-        proc.stderr.close()
 
 
 def test_the_router_logs_tokens_coming_going_and_still_gone(namespace: str) -> None:
     """A token's put and delete are said at once, and the delete again RECHECK_S later if no
     put came (the line that wakes supervisord after it has reaped a dead child)."""
     connect = endpoint(free_port())
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "deploy.cli", "router", "--listen", connect],
-        stderr=subprocess.PIPE,
-        text=True,
-    )
     key = liveliness_key(namespace, "a")
-    try:
+    with router_process(connect) as proc:
         wait_for_line(proc, "listening on", READY_TIMEOUT_S)
         with zenoh.open(client_config(connect)) as session:
             token = session.liveliness().declare_token(key)
@@ -86,9 +90,3 @@ def test_the_router_logs_tokens_coming_going_and_still_gone(namespace: str) -> N
             assert "still gone after" in wait_for_line(proc, key, ALIVE_TIMEOUT_S)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=STOP_TIMEOUT_S) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        assert proc.stderr is not None
-        proc.stderr.close()
