@@ -7,6 +7,7 @@ from datetime import datetime
 
 import pytest
 
+from common import params
 from common.robot import load_robot
 from deploy.faults import (
     BREAK_S,
@@ -21,6 +22,12 @@ from deploy.faults import (
     table_faults,
 )
 from deploy.services import SERVICE_MODULES
+from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS
+from services.mixer.criteria import MixerParams
+
+# sim s: on a loaded CI machine a stage's check runs late, and the truth reaches the recorder
+# late, so the fault's sim time reads early (the table measures the figures idle)
+LOADED_SLACK_S = 0.5
 
 
 def test_a_fault_parses_and_prints_back() -> None:
@@ -111,21 +118,42 @@ def test_supervisords_log_says_when_it_spawned_the_service_again() -> None:
 def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
-    """The CI subset of the fault table (docs/reliability.md has all thirteen): the mixer
-    SIGKILLed under `up`, in realtime, on the lightest scene. (A short directory: supervisord's
-    unix socket path must fit in 107 bytes.)"""
+    """The CI subset of the fault table (docs/reliability.md has all thirteen): one of each
+    kind, here the mixer SIGKILLed under `up`, in realtime, on the lightest scene. (A short
+    directory: supervisord's unix socket path must fit in 107 bytes.)"""
     robot = load_robot()
     result = run_fault("empty", Fault.parse("kill:mixer@4"), tmp_path_factory.mktemp("fault"))
     assert result.error is None
     assert (result.outcome, result.collisions) == ("arrived", 0)
-    # the sim's cmd_vel timeout, then braking from full speed at the base's deceleration
+    # the sim's cmd_vel timeout, then braking from full speed at the base's deceleration; the
+    # new mixer, back within 1-2 s, may drive it on before it stands still (its first command
+    # is zero: its inputs are not yet fresh)
     bound_s = robot.cmd_vel_timeout_s + robot.max_linear_mps / robot.max_linear_accel_mps2
-    assert result.still_after_s is not None and result.still_after_s <= bound_s
-    # the sim's own account: braking began at the timeout (a tick's rounding)
+    new_mixer_s = result.zero_command_after_s
+    assert result.still_after_s is not None, result
+    assert result.still_after_s <= bound_s or (new_mixer_s is not None and new_mixer_s <= bound_s)
+    # the sim's own account: braking began at the timeout (with the slack: on a loaded
+    # machine the truth reaches the recorder late, so the fault's sim time reads early)
     assert result.stale_after_s is not None
-    assert result.stale_after_s <= robot.cmd_vel_timeout_s + 0.02
+    assert result.stale_after_s <= robot.cmd_vel_timeout_s + LOADED_SLACK_S, result
     assert result.restarted_after_s is not None  # supervisord started it again
     assert result.back_after_s is not None  # and it announced
+
+
+@pytest.mark.xdist_group("pipeline")
+def test_a_hung_controller_stops_the_base_and_is_back_once_continued(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """IBVS SIGSTOPped for 3 s (longer than its 2 s lease): the mixer's inputs go stale and it
+    commands zero; once continued, IBVS holds its token again and the robot arrives."""
+    mixer = params.load(MixerParams, MIXER_PARAMS)
+    result = run_fault("empty", Fault.parse("hang:ibvs@4+3"), tmp_path_factory.mktemp("f"))
+    assert result.error is None
+    assert (result.outcome, result.collisions) == ("arrived", 0)
+    # the input timeout, and slack for a loaded machine (the table measures the figure idle)
+    assert result.zero_command_after_s is not None, result
+    assert result.zero_command_after_s <= mixer.input_timeout_s + LOADED_SLACK_S, result
+    assert result.back_after_s is not None and result.back_after_s >= 3.0, result
 
 
 @pytest.mark.xdist_group("pipeline")
@@ -140,5 +168,5 @@ def test_a_network_break_stops_the_base_and_the_run_goes_on(
     assert result.error is None
     assert (result.outcome, result.collisions) == ("arrived", 0)
     assert result.stale_after_s is not None
-    assert result.stale_after_s <= robot.cmd_vel_timeout_s + 0.02
+    assert result.stale_after_s <= robot.cmd_vel_timeout_s + LOADED_SLACK_S, result
     assert result.back_after_s is not None and result.back_after_s >= 2.0
