@@ -159,29 +159,30 @@ def log_time(stamp: str) -> float:
     return datetime.strptime(stamp, LOG_TIME).timestamp()
 
 
-def first_spawn(supervisord_log: str, name: str, since_epoch_s: float) -> float | None:
-    """Wall seconds from ``since_epoch_s`` (time.time()) to supervisord's first "spawned" line
-    for ``name`` at or after it: when the supervisor started the service again."""
-    for match in SPAWNED_LINE.finditer(supervisord_log):
+def first_line_after(
+    line: re.Pattern[str], log_text: str, name: str, since_epoch_s: float
+) -> float | None:
+    """Wall seconds from ``since_epoch_s`` (time.time()) to the first ``line`` match for
+    ``name`` (its ``stamp`` and ``name`` groups) at or after it."""
+    for match in line.finditer(log_text):
         if match["name"] != name:
             continue
         stamp = log_time(match["stamp"])
         if stamp >= since_epoch_s:
             return round(stamp - since_epoch_s, 3)
     return None
+
+
+def first_spawn(supervisord_log: str, name: str, since_epoch_s: float) -> float | None:
+    """Supervisord's first "spawned" line for ``name`` at or after ``since_epoch_s``: when the
+    supervisor started the service again (wall seconds after)."""
+    return first_line_after(SPAWNED_LINE, supervisord_log, name, since_epoch_s)
 
 
 def first_ready(service_log: str, name: str, since_epoch_s: float) -> float | None:
-    """Wall seconds from ``since_epoch_s`` to the first "NAME ready" line of the service's log
-    at or after it: a restarted process serving (common/node.py logs it, then declares its
-    token)."""
-    for match in READY_LINE.finditer(service_log):
-        if match["name"] != name:
-            continue
-        stamp = log_time(match["stamp"])
-        if stamp >= since_epoch_s:
-            return round(stamp - since_epoch_s, 3)
-    return None
+    """The first "NAME ready" line of the service's log at or after ``since_epoch_s``: a
+    restarted process serving (common/node.py logs it, then declares its token)."""
+    return first_line_after(READY_LINE, service_log, name, since_epoch_s)
 
 
 def first_stale(sim_log: str, t0: float, within_s: float) -> float | None:
