@@ -37,10 +37,11 @@ from typing import Any
 
 import zenoh
 
+from common.messages import NS_PER_S
 from common.topics import liveliness_key
 from deploy import supervise
 from deploy.launch import LOOPBACK, client_config, free_port
-from deploy.record import Recorder, contact_episodes, write_trace
+from deploy.record import Record, Recorder, contact_episodes, write_trace
 from deploy.run import outcome_of
 from deploy.services import SERVICE_MODULES
 from sim_bridge.scenario import load_scenario, resolve
@@ -55,6 +56,9 @@ BACK_TIMEOUT_S = 60.0  # wall: the service back after the fault
 POLL_S = 0.05
 STALE_WINDOW_S = 1.0  # sim s past the fault's end in which a stale command is its doing
 TRUTH_GAP_S = 0.1  # truth rows further apart than this (sim s): some were lost
+# sim s: a faulted publisher's outputs stop this long at least (a killed stage is back in
+# ~1.1 s, a hang lasts 3 s, a break 2 s), a healthy one's never (it skips a few frames)
+SILENCE_S = 0.8
 SPAWNED_LINE = re.compile(
     r"^(?P<stamp>\S+ \S+) INFO spawned: '(?P<name>\w+)' with pid", re.MULTILINE
 )
@@ -129,6 +133,44 @@ class FaultResult:
     collisions: int
     t_goal_s: float | None
     error: str | None = None
+    run_dir: str | None = None  # its logs, supervisord.conf and trace.csv
+
+
+def output_stamps(record: Record, target: str) -> list[float]:
+    """The sim stamps (s) of what ``target`` publishes that the record holds: a stage's
+    outputs, the mixer's commands, the sim's truth (for a network break, the truth, which
+    the cut loses)."""
+    if target in record.stage_wall:
+        return sorted(ns / NS_PER_S for ns in record.stage_wall[target])
+    if target == "mixer":
+        return [t for t, _v, _w in record.commands]
+    return [row[0] for row in record.truth]
+
+
+def silence_start(stamps: Sequence[float], since_s: float, silence_s: float) -> float | None:
+    """The last stamp at or after ``since_s`` before the first gap of ``silence_s`` or more:
+    when a publisher fell silent, in its own stamps (no receiver's lag in them)."""
+    last = None
+    for t in stamps:
+        if t < since_s:
+            continue
+        if last is not None and t - last >= silence_s:
+            return last
+        last = t
+    return None
+
+
+def fault_time(record: Record, fault: Fault, heard_t: float) -> float:
+    """The sim time of the fault: when its target fell silent, by the stamps of what it
+    publishes, searched from :data:`SILENCE_S` before ``heard_t``, the sim time the
+    recorder had heard when the fault went in. On a loaded machine the recorder hears the
+    sim seconds late, so ``heard_t`` alone reads early (by 5 s in a busy make test). A
+    target that never fell silent (a hang shorter than the search): ``heard_t``."""
+    if fault.kind == "kill" and fault.target == "sim":
+        return heard_t  # a new episode's stamps start again at 0
+    stamps = output_stamps(record, fault.target)
+    silent = silence_start(stamps, heard_t - SILENCE_S, SILENCE_S)
+    return heard_t if silent is None else max(heard_t, silent)
 
 
 def first_zero_command(commands: Sequence[tuple], t0: float) -> float | None:
@@ -336,6 +378,7 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
         )
         record = recorder.record
         write_trace(run_dir.root / "trace.csv", record)
+        fault_t = fault_time(record, fault, fault_t)
         sim_dies = fault.target == "sim"  # the robot itself: its record after is another's
         return FaultResult(
             str(fault),
@@ -354,9 +397,23 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
             outcome,
             contact_episodes(record.truth),
             record.arrived_t,
+            run_dir=str(run_dir.root),
         )
     except (RuntimeError, supervise.DeployError) as exc:
-        return FaultResult(str(fault), fault_t, None, None, None, back, "error", 0, None, str(exc))
+        return FaultResult(
+            str(fault),
+            fault_t,
+            None,
+            None,
+            None,
+            None,
+            back,
+            "error",
+            0,
+            None,
+            error=str(exc),
+            run_dir=str(run_dir.root),
+        )
     finally:
         if timer is not None:
             timer.join()

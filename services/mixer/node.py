@@ -15,6 +15,7 @@ published for it: nothing was decided."""
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from dataclasses import dataclass, field
@@ -53,6 +54,7 @@ from services.mixer.guard import scan_points
 from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
 from services.spiral.law import SpiralParams
 
+log = logging.getLogger(__name__)
 INPUTS = (
     "ibvs_cmd",
     "spiral_cmd",
@@ -93,6 +95,7 @@ class Latest:
     image_stamp_ns: int = -1  # of the IBVS command in hand: the image it came from
     state: MixerState = field(default_factory=MixerState)
     mode: int = MODE_IBVS  # the last mode published
+    stale_inputs: list[str] = field(default_factory=list)  # the stale ones, as logged
 
 
 def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
@@ -165,7 +168,21 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             stamp_ns, arrived_s = heard[topic]
             return now_ns - stamp_ns > limit_ns or wall_s - arrived_s > params.input_timeout_s
 
-        return any(too_old(topic) for topic in INPUTS)
+        old = sorted(topic for topic in INPUTS if too_old(topic))
+        say_stale(now_ns, old)
+        return bool(old)
+
+    def say_stale(now_ns: int, old: list[str]) -> None:
+        """Log when inputs go stale and when they are fresh again (transitions only)."""
+        if old == latest.stale_inputs:
+            return
+        if old:
+            log.warning(
+                "inputs stale at t=%.3f s: %s; commanding zero", now_ns / NS_PER_S, ", ".join(old)
+            )
+        else:
+            log.info("inputs fresh again at t=%.3f s", now_ns / NS_PER_S)
+        latest.stale_inputs = old
 
     def new_episode() -> None:
         """The sim restarted: forget every input, the state machine's latches (arrived,

@@ -4,6 +4,7 @@ table's faults, and the times read off a record (the first zero command, the bas
 from __future__ import annotations
 
 from datetime import datetime
+from pathlib import Path
 
 import pytest
 
@@ -13,14 +14,18 @@ from deploy.faults import (
     BREAK_S,
     HANG_S,
     Fault,
+    FaultResult,
+    fault_time,
     first_ready,
     first_spawn,
     first_stale,
     first_still,
     first_zero_command,
     run_fault,
+    silence_start,
     table_faults,
 )
+from deploy.record import Record
 from deploy.services import SERVICE_MODULES
 from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS
 from services.mixer.criteria import MixerParams
@@ -28,6 +33,15 @@ from services.mixer.criteria import MixerParams
 # sim s: on a loaded CI machine a stage's check runs late, and the truth reaches the recorder
 # late, so the fault's sim time reads early (the table measures the figures idle)
 LOADED_SLACK_S = 0.5
+LOG_TAIL = 15  # lines of each service's log in a failed run's message
+
+
+def told(result: FaultResult) -> str:
+    """A failed pipeline test's message: the result and the tail of every log of the run."""
+    lines = [repr(result)]
+    for log in sorted(Path(result.run_dir or "/nonexistent").glob("logs/*.log")):
+        lines += [f"--- {log.name}", *log.read_text().splitlines()[-LOG_TAIL:]]
+    return "\n".join(lines)
 
 
 def test_a_fault_parses_and_prints_back() -> None:
@@ -102,6 +116,24 @@ def test_the_first_zero_command_after_the_fault() -> None:
     assert first_zero_command(commands[:2], 10.0) is None
 
 
+def test_a_publisher_falls_silent_at_its_last_stamp_before_a_gap() -> None:
+    stamps = [round(9.0 + 0.1 * i, 1) for i in range(30)] + [15.0, 15.1]  # silent after 11.9
+    assert silence_start(stamps, 10.0, 0.8) == pytest.approx(11.9)
+    assert silence_start(stamps, 12.0, 0.8) is None  # the gap is before the search
+    assert silence_start(stamps[:30], 10.0, 0.8) is None  # never silent
+
+
+def test_the_faults_time_is_the_targets_silence_not_the_recorders_lagging_clock() -> None:
+    """On a busy machine the recorder had heard t = 10.24 s when IBVS was SIGSTOPped, but
+    IBVS published until 15.45 s: the fault is at 15.45 s."""
+    record = Record()
+    record.stage_wall["ibvs"] = {round(t * 1e9): 0.0 for t in (10.0, 12.0, 15.45, 18.5)}
+    record.stage_wall["ibvs"] |= {round((10 + 0.05 * i) * 1e9): 0.0 for i in range(110)}
+    assert fault_time(record, Fault("hang", "ibvs", 4.0, 3.0), 10.24) == pytest.approx(15.45)
+    assert fault_time(record, Fault("hang", "mixer", 4.0, 3.0), 10.24) == 10.24  # no commands
+    assert fault_time(record, Fault("kill", "sim", 4.0), 10.24) == 10.24  # a new episode
+
+
 def test_supervisords_log_says_when_it_spawned_the_service_again() -> None:
     log = (
         "2026-12-17 03:49:05,126 INFO spawned: 'spiral' with pid 11581\n"
@@ -123,8 +155,8 @@ def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(
     directory: supervisord's unix socket path must fit in 107 bytes.)"""
     robot = load_robot()
     result = run_fault("empty", Fault.parse("kill:mixer@4"), tmp_path_factory.mktemp("fault"))
-    assert result.error is None
-    assert (result.outcome, result.collisions) == ("arrived", 0)
+    assert result.error is None, told(result)
+    assert (result.outcome, result.collisions) == ("arrived", 0), told(result)
     # the sim's cmd_vel timeout, then braking from full speed at the base's deceleration; the
     # new mixer, back within 1-2 s, may drive it on before it stands still (its first command
     # is zero: its inputs are not yet fresh)
@@ -148,8 +180,8 @@ def test_a_hung_controller_stops_the_base_and_is_back_once_continued(
     commands zero; once continued, IBVS holds its token again and the robot arrives."""
     mixer = params.load(MixerParams, MIXER_PARAMS)
     result = run_fault("empty", Fault.parse("hang:ibvs@4+3"), tmp_path_factory.mktemp("f"))
-    assert result.error is None
-    assert (result.outcome, result.collisions) == ("arrived", 0)
+    assert result.error is None, told(result)
+    assert (result.outcome, result.collisions) == ("arrived", 0), told(result)
     # the input timeout, and slack for a loaded machine (the table measures the figure idle)
     assert result.zero_command_after_s is not None, result
     assert result.zero_command_after_s <= mixer.input_timeout_s + LOADED_SLACK_S, result
@@ -165,8 +197,8 @@ def test_a_network_break_stops_the_base_and_the_run_goes_on(
     goes on, every service holds its token again and the robot arrives."""
     robot = load_robot()
     result = run_fault("empty", Fault.parse("break:network@4+2"), tmp_path_factory.mktemp("f"))
-    assert result.error is None
-    assert (result.outcome, result.collisions) == ("arrived", 0)
+    assert result.error is None, told(result)
+    assert (result.outcome, result.collisions) == ("arrived", 0), told(result)
     assert result.stale_after_s is not None
     assert result.stale_after_s <= robot.cmd_vel_timeout_s + LOADED_SLACK_S, result
     assert result.back_after_s is not None and result.back_after_s >= 2.0
