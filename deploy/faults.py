@@ -67,6 +67,7 @@ READY_LINE = re.compile(
 )
 LOG_TIME = "%Y-%m-%d %H:%M:%S,%f"
 STALE_LINE = re.compile(r"cmd_vel stale at t=(?P<t>[0-9.]+) s")
+FOLLOWS_LINE = re.compile(r"cmd_vel at t=(?P<t>[0-9.]+) s: the base follows it")
 TOKEN_QUERY_S = 1.0
 FAULT = re.compile(r"^(?P<kind>\w+):(?P<target>\w+)@(?P<at>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$")
 DEFAULT_AT_S = 15.0  # armchair: the robot is driving (its spiral starts near 10 s)
@@ -230,10 +231,20 @@ def first_ready(service_log: str, name: str, since_epoch_s: float) -> float | No
 def first_stale(sim_log: str, t0: float, within_s: float) -> float | None:
     """Sim seconds from ``t0`` to the first time within ``within_s`` of it that the sim found
     its cmd_vel stale and began to brake, by its own log (sim_bridge/node.py
-    ``CommandWatch``), which no network cut loses. (Later ones are not the fault's doing.)"""
-    for match in STALE_LINE.finditer(sim_log):
-        if t0 <= float(match["t"]) <= t0 + within_s:
-            return round(float(match["t"]) - t0, 3)
+    ``CommandWatch``), which no network cut loses. (Later ones are not the fault's doing.) If
+    the command was already stale at ``t0`` (its last line before then says so: on a loaded
+    machine the mixer's commands may lag past the timeout just before the fault), the time
+    of that line, if within ``within_s`` before: negative, the base braking already."""
+    events = sorted(
+        [(float(m["t"]), True) for m in STALE_LINE.finditer(sim_log)]
+        + [(float(m["t"]), False) for m in FOLLOWS_LINE.finditer(sim_log)]
+    )
+    before = [(t, stale) for t, stale in events if t < t0]
+    if before and before[-1][1] and before[-1][0] >= t0 - within_s:
+        return round(before[-1][0] - t0, 3)
+    for t, stale in events:
+        if stale and t0 <= t <= t0 + within_s:
+            return round(t - t0, 3)
     return None
 
 

@@ -93,11 +93,18 @@ def test_the_sim_log_says_when_the_base_began_to_brake() -> None:
     log = (
         "sim[1] INFO cmd_vel at t=0.110 s: the base follows it\n"
         "sim[1] WARNING cmd_vel stale at t=3.020 s (the last counts from t=2.510 s; ...)\n"
+        "sim[1] INFO cmd_vel at t=3.100 s: the base follows it\n"
         "sim[1] WARNING cmd_vel stale at t=15.530 s (the last counts from t=15.020 s; ...)\n"
     )
     assert first_stale(log, 15.0, 1.0) == pytest.approx(0.53)
-    assert first_stale(log, 16.0, 1.0) is None
+    assert first_stale(log, 17.0, 1.0) is None  # stale since 1.47 s before: not its doing
     assert first_stale(log, 2.0, 0.5) is None  # 3.02 s: not within 0.5 s of the fault
+    # stale already at the fault (the mixer's commands lagging on a loaded machine): braking
+    assert first_stale(log, 15.6, 1.0) == pytest.approx(-0.07)
+    assert (
+        first_stale(log + "sim[1] INFO cmd_vel at t=15.580 s: the base follows it\n", 15.6, 1.0)
+        is None
+    )
 
 
 def test_a_restarted_service_is_back_at_its_ready_line() -> None:
