@@ -39,6 +39,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "down": ("deploy.supervise", "stop what `up` started"),
     "status": ("deploy.supervise", "show the supervised services"),
     "router": ("deploy.router", "a standalone Zenoh router (default tcp/0.0.0.0:7447)"),
+    "watch": (
+        "deploy.watch",
+        "record a deployment's run from any host: metrics.json and trace.csv at its outcome",
+    ),
     "list": ("deploy.inspect", "list live services and their keys"),
     "echo": ("deploy.inspect", "print the decoded messages of a key"),
     "hz": ("deploy.inspect", "print the rate of a key"),

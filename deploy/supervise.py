@@ -142,6 +142,7 @@ class Deployment:
     overrides: tuple[str, ...] = ()  # SERVICE.NAME=VALUE
     certs: Path | None = None  # --secure: TLS, mTLS and the ACL with these (deploy/certs.py)
     clients: bool = False  # --clients: every service a client, every message through the router
+    awaits: tuple[str, ...] = ()  # --await: more tokens the sim's clock waits for (a watcher)
 
     @property
     def hosts_router(self) -> bool:
@@ -285,7 +286,9 @@ def program_commands(
 
     extra = {
         name: ["--config", str(zenoh_file(name)), *flags]
-        for name, flags in pipeline_flags(str(deployment.scenario_file), by_service).items()
+        for name, flags in pipeline_flags(
+            str(deployment.scenario_file), by_service, deployment.awaits
+        ).items()
     }
     commands = {}
     if deployment.hosts_router:
@@ -564,6 +567,15 @@ def up_parser(command: str) -> argparse.ArgumentParser:
         help="every service a client of the router, every message through it, as on several "
         "hosts (default on one host: peers that talk directly once the router introduced them)",
     )
+    parser.add_argument(
+        "--await",
+        dest="awaits",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a liveliness token the sim's clock also waits for, beside the controllers': "
+        "`recorder` holds it back until a `reactive-nav watch` has joined (repeatable)",
+    )
     _run_dir_arg(parser)
     return parser
 
@@ -587,7 +599,11 @@ def main_up(argv: Sequence[str], command: str) -> int:
             tuple(args.overrides),
             None if args.secure is None else args.secure.resolve(),
             args.clients,
+            tuple(args.awaits),
         )
+        for name in deployment.awaits:
+            if not re.fullmatch(r"\w+", name):
+                raise ValueError(f"--await {name!r}: expected a name of letters, digits and _")
         deployment.check_secure()
         check_parameters(deployment.overrides, deployment.profile, deployment.services)
     except (ScenarioError, ValueError) as exc:
