@@ -1,9 +1,10 @@
-"""Hosts made of Linux network namespaces, for running the pipeline split across machines on one
-(issue 16; docs/deployment.md#several-hosts). Each host is a namespace with one interface,
-``eth0``, a veth whose other end is a port of a bridge in a switch namespace of its own; the
-hosts are addressed ``SUBNET.N/24`` in the order given. Nothing is made in the machine's own
-namespace (both ends of each veth are created in place), so hosts of two harnesses never meet,
-and a link is cut by setting the host's switch port down. Needs root and iproute2's ``ip``."""
+"""Hosts made of Linux network namespaces, for running the pipeline split across machines on
+one (issue 16; deploy/README.md#four-hosts-robot-perception-control-laptop). Each host is a
+namespace with one interface, ``eth0``, a veth whose other end is a port of a bridge in a
+switch namespace of its own; the hosts are addressed ``SUBNET.N/24`` in the order given.
+Nothing is made in the machine's own namespace (both ends of each veth are created in place),
+so hosts of two harnesses never meet, and a link is cut by setting the host's switch port
+down. Needs root and iproute2's ``ip``."""
 
 from __future__ import annotations
 

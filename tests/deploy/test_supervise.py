@@ -202,6 +202,18 @@ def test_up_with_a_bad_parameter_starts_nothing(
     assert not run_dir.exists()
 
 
+def test_up_awaits_a_watcher_with_the_controllers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sim = supervise.program_commands(deployment(awaits=("recorder",)))["sim"]
+    assert sim[sim.index("--await") + 1 :] == [*CONTROLLERS, "recorder"]
+    run_dir = tmp_path / "run"
+    argv = ["--scenario", "empty", "--run-dir", str(run_dir), "--await", "rec/*"]
+    assert supervise.main(argv, "up") == 2
+    assert "--await 'rec/*': expected a name of letters, digits and _" in capsys.readouterr().err
+    assert not run_dir.exists()
+
+
 def test_status_and_down_when_nothing_is_up(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

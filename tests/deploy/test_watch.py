@@ -1,71 +1,60 @@
-"""The run's watch over a scenario (issue 11, item 7): in realtime, a sim that falls behind the
-wall clock is said once in the progress output. A stand-in recorder whose sim time runs at a
-chosen pace against a stand-in wall clock; no process, no network."""
+"""``reactive-nav watch``'s wait for an outcome, without a network: a lockstep sim's first truth
+before its clock starts is not a stall; a clock that never starts, or stops, is an error."""
 
 from __future__ import annotations
 
 import threading
-from types import SimpleNamespace
 from typing import Any
 
 import pytest
 
-from deploy import run
-
-WALL_STEP_S = 0.1  # stand-in wall time between two looks
-TIMEOUT_S = 30.0  # the run's sim timeout: watch returns "timeout" there
+from deploy import watch
 
 
-class PacedRecorder:
-    """Each snapshot, the wall clock moves WALL_STEP_S and sim time ``pace`` times that."""
+class FakeRecorder:
+    """Snapshots from a list, the last one repeated."""
 
-    def __init__(self, pace: float, wake: threading.Event) -> None:
-        self.pace, self.wake = pace, wake
-        self.wall_s, self.sim_s = 0.0, 0.0
-
-    def monotonic(self) -> float:
-        return self.wall_s
+    def __init__(self, ts: list[float | None], arrived_at: float | None = None) -> None:
+        self._ts, self._arrived_at = ts, arrived_at
 
     def snapshot(self) -> dict[str, Any]:
-        self.wall_s += WALL_STEP_S
-        self.sim_s += self.pace * WALL_STEP_S
-        self.wake.set()  # the next look at once
+        t = self._ts.pop(0) if len(self._ts) > 1 else self._ts[0]
+        arrived = self._arrived_at if t is not None and t == self._arrived_at else None
         return {
-            "t": self.sim_s,
-            "truth": None,
+            "t": t or 0.0,
+            "truth": None if t is None else (t,),
             "status": None,
             "contacts": None,
-            "arrived_t": None,
+            "arrived_t": arrived,
             "target_lost_t": None,
         }
 
 
-class NoneExited:
-    def exited(self) -> dict[str, int]:
-        return {}
+@pytest.fixture
+def quick(monkeypatch: pytest.MonkeyPatch) -> threading.Event:
+    monkeypatch.setattr(watch, "WAKE_S", 0.001)
+    monkeypatch.setattr(watch, "START_TIMEOUT_S", 0.05)
+    monkeypatch.setattr(watch, "STALL_TIMEOUT_S", 0.05)
+    return threading.Event()
 
 
-def watch_at(pace: float, realtime: bool, monkeypatch: pytest.MonkeyPatch) -> str:
-    wake = threading.Event()
-    recorder = PacedRecorder(pace, wake)
-    monkeypatch.setattr(run, "time", SimpleNamespace(monotonic=recorder.monotonic))
-    return run.watch(recorder, NoneExited(), TIMEOUT_S, wake, True, realtime=realtime)
+def test_the_first_truth_then_a_wait_then_the_run_is_not_a_stall(quick: threading.Event) -> None:
+    # t = 0 for longer than the stall timeout (the controllers still starting), then the run
+    ts = [None, *[0.0] * 30, 0.01, 0.02, 5.0]
+    recorder = FakeRecorder(ts, arrived_at=5.0)
+    watch.START_TIMEOUT_S = 10.0  # the clock starts within it
+    assert watch.wait_outcome(recorder, quick, 60.0, progress=False) == "arrived"
 
 
-def test_realtime_behind_the_wall_clock_warns_once(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert watch_at(0.8, True, monkeypatch) == "timeout"
-    warnings = [line for line in capsys.readouterr().out.splitlines() if "behind" in line]
-    assert len(warnings) == 1, warnings
-    assert "0.80" in warnings[0]
+def test_a_clock_that_never_starts_is_an_error(quick: threading.Event) -> None:
+    with pytest.raises(RuntimeError, match="did not start"):
+        watch.wait_outcome(FakeRecorder([0.0]), quick, 60.0, progress=False)
 
 
-@pytest.mark.parametrize(
-    ("pace", "realtime"), [(1.0, True), (0.8, False)], ids=["on-time", "lockstep"]
-)
-def test_no_warning_on_time_or_in_lockstep(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], pace: float, realtime: bool
-) -> None:
-    assert watch_at(pace, realtime, monkeypatch) == "timeout"
-    assert "behind" not in capsys.readouterr().out
+def test_a_clock_that_stops_is_an_error(quick: threading.Event) -> None:
+    with pytest.raises(RuntimeError, match="no progress of the sim"):
+        watch.wait_outcome(FakeRecorder([0.0, 0.01, 0.02]), quick, 60.0, progress=False)
+
+
+def test_the_scenarios_timeout_is_the_outcome(quick: threading.Event) -> None:
+    assert watch.wait_outcome(FakeRecorder([0.0, 30.0, 61.0]), quick, 60.0, False) == "timeout"
