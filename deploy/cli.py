@@ -39,6 +39,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "down": ("deploy.supervise", "stop what `up` started"),
     "status": ("deploy.supervise", "show the supervised services"),
     "router": ("deploy.router", "a standalone Zenoh router (default tcp/0.0.0.0:7447)"),
+    "fleet": (
+        "deploy.fleet",
+        "many robots on one router, each its own namespace and room; crosstalk counted",
+    ),
     "watch": (
         "deploy.watch",
         "record a deployment's run from any host: metrics.json and trace.csv at its outcome",

@@ -47,6 +47,7 @@ from deploy.launch import (
     SERVICE_ENTRY,
     Processes,
     check_parameters,
+    client_config,
     endpoint,
     free_port,
     pipeline_flags,
@@ -104,6 +105,7 @@ class RunConfig:
     record: bool = False  # every key into out/bag, a rosbag2 MCAP bag (deploy/bag.py)
     ros2: str | None = None  # the sim as a ROS 2 robot in this mode, behind ros2_gateway
     cancel: threading.Event | None = None  # set from another thread to stop the run
+    router: str | None = None  # join this router (a fleet's) instead of hosting one
 
 
 def settings(criterion: str | None, overrides: Sequence[str]) -> list[str]:
@@ -259,7 +261,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         run_services(config),
     )
     config.out.mkdir(parents=True, exist_ok=True)
-    connect = endpoint(config.port or free_port())
+    connect = config.router or endpoint(config.port or free_port())
     commands = service_commands(config, scenario.source, connect, overrides)
     target = scenario.target
     wake = threading.Event()
@@ -268,7 +270,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     outcome, error = "error", None
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main_thread else None
-    with zenoh.open(router_config(connect)) as session:
+    joins = client_config(connect) if config.router else router_config(connect)
+    with zenoh.open(joins) as session:
         recorder = Recorder(session, config.namespace, on_change=wake.set)
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
