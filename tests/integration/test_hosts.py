@@ -106,7 +106,11 @@ def test_the_split_lockstep_run_is_the_one_host_run(tmp_path_factory: pytest.Tem
     split, split_goal = lockstep_trace(tmp_path_factory.mktemp("h4"), SPLIT)
     assert split_goal == one_goal
     assert float(one[0][0]) == float(split[0][0]) == 0.0  # both from the first tick
-    assert len(split) > 1000 and split == one
+
+    def upto(rows: list) -> list:  # rows past the arrival depend on when each was stopped
+        return [row for row in rows if float(row[0]) <= one_goal]
+
+    assert len(upto(split)) > 1000 and upto(split) == upto(one)
 
 
 def test_the_split_realtime_run_arrives_and_a_cut_control_link_stops_the_base(
