@@ -68,6 +68,8 @@ READY_LINE = re.compile(
 LOG_TIME = "%Y-%m-%d %H:%M:%S,%f"
 STALE_LINE = re.compile(r"cmd_vel stale at t=(?P<t>[0-9.]+) s")
 FOLLOWS_LINE = re.compile(r"cmd_vel at t=(?P<t>[0-9.]+) s: the base follows it")
+STAMPED_STALE_LINE = re.compile(r"^(?P<stamp>\S+ \S+) .*" + STALE_LINE.pattern, re.MULTILINE)
+STAMPED_FOLLOWS_LINE = re.compile(r"^(?P<stamp>\S+ \S+) .*" + FOLLOWS_LINE.pattern, re.MULTILINE)
 TOKEN_QUERY_S = 1.0
 FAULT = re.compile(r"^(?P<kind>\w+):(?P<target>\w+)@(?P<at>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$")
 DEFAULT_AT_S = 15.0  # armchair: the robot is driving (its spiral starts near 10 s)
@@ -246,6 +248,25 @@ def first_stale(sim_log: str, t0: float, within_s: float) -> float | None:
         if stale and t0 <= t <= t0 + within_s:
             return round(t - t0, 3)
     return None
+
+
+def stale_since(sim_log: str, since_epoch_s: float) -> float | None:
+    """The sim time at which the base began to brake for a fault that began at the wall time
+    ``since_epoch_s`` (time.time()), by the sim's own log lines and their wall stamps: its
+    first stale line at or after that instant, or, where its command was already stale then
+    (the last line before says so), that line's. Wall stamps, not a watcher's view of the sim
+    time, which lags on a loaded machine. None if no stale line came after."""
+    events = sorted(
+        [(log_time(m["stamp"]), float(m["t"]), True) for m in STAMPED_STALE_LINE.finditer(sim_log)]
+        + [
+            (log_time(m["stamp"]), float(m["t"]), False)
+            for m in STAMPED_FOLLOWS_LINE.finditer(sim_log)
+        ]
+    )
+    before = [(t, stale) for stamp, t, stale in events if stamp < since_epoch_s]
+    if before and before[-1][1]:
+        return before[-1][0]
+    return next((t for stamp, t, stale in events if stale and stamp >= since_epoch_s), None)
 
 
 def _pid(run_dir: supervise.RunDir, name: str) -> int:

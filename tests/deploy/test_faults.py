@@ -21,8 +21,10 @@ from deploy.faults import (
     first_stale,
     first_still,
     first_zero_command,
+    log_time,
     run_fault,
     silence_start,
+    stale_since,
     table_faults,
 )
 from deploy.record import Record
@@ -105,6 +107,21 @@ def test_the_sim_log_says_when_the_base_began_to_brake() -> None:
         first_stale(log + "sim[1] INFO cmd_vel at t=15.580 s: the base follows it\n", 15.6, 1.0)
         is None
     )
+
+
+def test_the_sim_log_dates_the_braking_by_its_wall_stamps() -> None:
+    log = (
+        "2026-12-17 08:15:17,288 sim[1] INFO cmd_vel at t=0.110 s: the base follows it\n"
+        "2026-12-17 08:15:20,000 sim[1] WARNING cmd_vel stale at t=3.020 s (...): the base stops\n"
+        "2026-12-17 08:15:20,100 sim[1] INFO cmd_vel at t=3.100 s: the base follows it\n"
+        "2026-12-17 08:15:30,000 sim[1] WARNING cmd_vel stale at t=13.530 s (...): the base stops\n"
+    )
+    at = log_time("2026-12-17 08:15:25,000")
+    assert stale_since(log, at) == pytest.approx(13.53)  # the first after the wall instant
+    # already stale at the instant: since that line
+    assert stale_since(log, log_time("2026-12-17 08:15:20,050")) == pytest.approx(3.02)
+    assert stale_since(log, log_time("2026-12-17 08:15:31,000")) == pytest.approx(13.53)
+    assert stale_since(log.split("\n", 3)[0], at) is None  # never stale after
 
 
 def test_a_restarted_service_is_back_at_its_ready_line() -> None:

@@ -21,7 +21,7 @@ import pytest
 
 from common.robot import load_robot
 from deploy import netns, supervise
-from deploy.faults import first_stale, first_still
+from deploy.faults import first_still, stale_since
 from deploy.run import RECORDER
 from deploy.services import SERVICE_MODULES
 from deploy.watch import WATCHING
@@ -42,7 +42,6 @@ SPLIT = {
 ONE_HOST = {"robot": tuple(SERVICE_MODULES)}
 WATCH_TIMEOUT_S = 300.0  # wall: a run of `empty` to its outcome on a loaded machine
 CUT_AT_S, CUT_S = 4.0, 2.0  # sim s, wall s: the control host's link cut
-CUT_WINDOW_S = 6.0  # sim s after the progress line's t (it lags) for the sim's stale line
 TRUTH_COLUMNS = 9  # trace.csv's first columns: the truth row (deploy/record.py)
 
 
@@ -128,26 +127,28 @@ def test_the_split_realtime_run_arrives_and_a_cut_control_link_stops_the_base(
                 timeout=60,
             )
             assert all(name in listed.stdout for name in SERVICE_MODULES), listed
-            cut_t = None
             assert watch.stdout is not None
             for line in watch.stdout:  # the progress lines: t=  4.00s ...
                 if line.startswith("t=") and float(line[2:].split("s")[0]) >= CUT_AT_S:
-                    cut_t = float(line[2:].split("s")[0])
                     break
-            assert cut_t is not None
+            else:
+                raise AssertionError("the watcher's progress never reached the cut's time")
+            cut_wall = time.time()
             hosts.cut("control")
             time.sleep(CUT_S)  # the fault's own duration
             hosts.mend("control")
             rest, _ = watch.communicate(timeout=WATCH_TIMEOUT_S)
         sim_log = (root / "robot" / "logs" / "sim.log").read_text()
     assert arrival(out) > 0, rest
-    stale = first_stale(sim_log, cut_t, CUT_WINDOW_S)
-    assert stale is not None, sim_log[-2000:]
-    stale_t = cut_t + stale
+    # when the sim braked, by its own log's wall stamps (the watcher's view of the sim
+    # time lags on a loaded machine, so its progress line cannot date the cut)
+    stale_t = stale_since(sim_log, cut_wall)
+    assert stale_t is not None, sim_log[-2000:]
     truth = [tuple(float(v) for v in row[:TRUTH_COLUMNS]) for row in truth_rows(out)]
     # braking from the stale command at the base's deceleration: still within that
     braking_s = robot.max_linear_mps / robot.max_linear_accel_mps2
     still = first_still(truth, stale_t)
-    assert still is not None and still <= braking_s + 0.5, (stale_t, still)
+    around = [row[:7] for row in truth if stale_t - 0.2 <= row[0] <= stale_t + braking_s + 1]
+    assert still is not None and still <= braking_s + 0.5, (stale_t, still, around)
     metrics_latency = (out / "metrics.json").read_text()
     assert '"image_to_cmd": {' in metrics_latency  # the latency per stage, at the laptop
