@@ -16,9 +16,10 @@ from typing import Annotated
 import numpy as np
 
 from common.camera import depth_from_tag, tag_features_problem
-from common.params import OneOf, Positive
+from common.params import OneOf, ParamError, Positive
 
 DEPTHS = ("fixed", "tag_size")
+GAINS = ("constant", "adaptive")
 
 PARAMS_FILE = Path(__file__).with_name("params.toml")
 
@@ -35,14 +36,46 @@ class IbvsParams:
     max_pan_radps: Positive
     depth: Annotated[str, OneOf(DEPTHS)]
     depth_m: Positive
+    gain: Annotated[str, OneOf(GAINS)]
+    lambda_zero: Positive
+    lambda_slope: Positive
+
+    def check(self) -> None:
+        """ParamError unless an adaptive gain rises above the constant ones near zero."""
+        if self.gain == "adaptive" and self.lambda_zero <= max(self.gains):
+            raise ParamError(
+                f"parameter 'lambda_zero': expected more than the gains at large errors "
+                f"({max(self.gains):g}), got {self.lambda_zero:g}"
+            )
 
     @property
     def gains(self) -> np.ndarray:
         return np.array([self.lambda_v, self.lambda_omega, self.lambda_pan])
 
+    def gains_at(self, error: np.ndarray) -> np.ndarray:
+        """Λ for the feature error ``error``: the constant gains, or each scaled by the
+        adaptive gain's ratio λ(‖e‖∞)/λ∞ (:func:`adaptive_gain`, λ∞ = that component's gain),
+        so that at large errors Λ is the constant one and near the goal it rises towards
+        λ0 (the gains' ratios kept)."""
+        if self.gain == "constant":
+            return self.gains
+        x = float(np.max(np.abs(error)))
+        lam_inf = max(self.gains)
+        scale = adaptive_gain(x, self.lambda_zero, lam_inf, self.lambda_slope) / lam_inf
+        return self.gains * scale
+
     @property
     def limits(self) -> np.ndarray:
         return np.array([self.max_linear_mps, self.max_angular_radps, self.max_pan_radps])
+
+
+def adaptive_gain(x: float, lambda_zero: float, lambda_inf: float, lambda_slope: float) -> float:
+    """λ(x) = (λ0 − λ∞)·exp(−λ'0·x/(λ0 − λ∞)) + λ∞, as ViSP's ``vpAdaptiveGain``: λ0 at a
+    zero error, falling with slope λ'0 to λ∞ at large errors (x, the error's ∞-norm). A
+    constant gain slows as the error decays; this one keeps the last pixels quick while the
+    far approach, saturated anyway, is unchanged."""
+    span = lambda_zero - lambda_inf
+    return span * math.exp(-lambda_slope * x / span) + lambda_inf
 
 
 def interaction_matrix(s: np.ndarray, depth: np.ndarray | float) -> np.ndarray:
@@ -70,7 +103,8 @@ def ibvs_command(
     params: IbvsParams,
     tag_size_m: float | None = None,
 ) -> np.ndarray:
-    """q̇ = -Λ·(L·J)⁺·(s - s*) (eq. 8), each component saturated (|v| ≤ 0.5, |ω| ≤ 0.25,
+    """q̇ = -Λ·(L·J)⁺·(s - s*) (eq. 8), Λ constant (the thesis) or adaptive
+    (:meth:`IbvsParams.gains_at`), each component saturated (|v| ≤ 0.5, |ω| ≤ 0.25,
     |ω_p| ≤ 0.25 by default): (v, ω, ω_p). NaN, no command, for features that are no tag's
     image (:func:`common.camera.tag_features_problem`): L has no depth or no finite value."""
     if params.depth == "tag_size" and tag_size_m is None:
@@ -80,5 +114,5 @@ def ibvs_command(
     depth = depth_from_tag(s, tag_size_m) if params.depth == "tag_size" else params.depth_m
     LJ = interaction_matrix(s, depth) @ robot_jacobian(theta_p, delta_m)
     error = np.asarray(s, float) - np.asarray(s_star, float)
-    q_dot = -params.gains * (np.linalg.pinv(LJ) @ error)
+    q_dot = -params.gains_at(error) * (np.linalg.pinv(LJ) @ error)
     return np.clip(q_dot, -params.limits, params.limits)

@@ -19,6 +19,7 @@ from common.robot import load_robot
 from services.ibvs.law import (
     PARAMS_FILE,
     IbvsParams,
+    adaptive_gain,
     ibvs_command,
     interaction_matrix,
     robot_jacobian,
@@ -94,6 +95,49 @@ def test_every_corner_converges_within_2px_with_saturations(start, ibvs) -> None
         if corner_error_px(s) < 2.0:
             break
     assert corner_error_px(features(q)) < 2.0
+
+
+def test_the_adaptive_gain_runs_from_lambda_zero_to_lambda_inf() -> None:
+    lam0, lam_inf, slope = 0.6, 0.1, 6.0
+    assert adaptive_gain(0.0, lam0, lam_inf, slope) == pytest.approx(lam0)
+    assert adaptive_gain(10.0, lam0, lam_inf, slope) == pytest.approx(lam_inf)
+    h = 1e-6  # its slope at zero is -λ'0, as ViSP's vpAdaptiveGain
+    assert (adaptive_gain(h, lam0, lam_inf, slope) - lam0) / h == pytest.approx(-slope, rel=1e-4)
+    errors = np.linspace(0.0, 2.0, 50)
+    gains = [adaptive_gain(x, lam0, lam_inf, slope) for x in errors]
+    assert np.all(np.diff(gains) < 0)  # falls with the error
+
+
+def test_the_adaptive_gains_keep_their_ratios_and_the_constant_ones_at_large_errors() -> None:
+    ibvs = params.replace(IBVS, lambda_v=0.1, lambda_omega=0.05, lambda_pan=0.1)
+    far, near = np.full(8, 5.0), np.zeros(8)
+    assert ibvs.gains_at(far) == pytest.approx(ibvs.gains, rel=1e-6)
+    assert ibvs.gains_at(near) == pytest.approx(ibvs.gains * IBVS.lambda_zero / 0.1)
+    assert THESIS.gains_at(near) == pytest.approx(THESIS.gains)  # the seed's constant Λ
+
+
+def test_an_adaptive_gain_below_the_constant_ones_is_refused() -> None:
+    with pytest.raises(params.ParamError, match="lambda_zero"):
+        params.load(IbvsParams, PARAMS_FILE, {"lambda_zero": 0.05})
+
+
+def test_the_adaptive_gain_converges_in_half_the_time_of_the_constant_one() -> None:
+    """From 3.8 m ahead of the goal (kinematic model, the saturations on): the last pixels
+    come quickly where the constant gain creeps."""
+
+    def seconds_to_5px(ibvs: IbvsParams) -> float:
+        q, dt = np.array([3.8, 0.0, 0.0, 0.0]), 0.01
+        for step in range(int(100 / dt)):
+            s = features(q)
+            if corner_error_px(s) < 5.0:
+                return step * dt
+            v, omega, omega_p = ibvs_command(s, S_STAR, q[3], ROBOT.head_delta_m, ibvs, TAG_SIZE)
+            q += dt * np.array([v * math.cos(q[2]), v * math.sin(q[2]), omega, omega_p])
+        return math.inf
+
+    constant = seconds_to_5px(params.replace(IBVS, gain="constant"))
+    adaptive = seconds_to_5px(IBVS)
+    assert adaptive < 0.5 * constant, (adaptive, constant)
 
 
 def test_saturations_are_applied() -> None:

@@ -90,8 +90,14 @@ def test_composed_services_drive_as_separate_processes_do(tmp_path, namespace) -
 
 
 REFERENCE_TRACE = Path(__file__).parents[1] / "data" / "table_chair_lockstep_25s_latency0.csv"
-# What the code before issue 12 did: no declared latency, the infinite floor.
-BEFORE_ISSUE_12 = ["sim.image_latency_ticks=0", "sim.scan_latency_ticks=0", "sim.floor_margin_m=0"]
+# What the code the trace was recorded on did: no declared latency and the infinite floor
+# (before issue 12), IBVS's constant gain (before issue 17).
+RECORDED_ON = [
+    "sim.image_latency_ticks=0",
+    "sim.scan_latency_ticks=0",
+    "sim.floor_margin_m=0",
+    "ibvs.gain=constant",
+]
 
 
 def test_latency_zero_reproduces_the_trace_recorded_before_declared_latency(
@@ -108,7 +114,7 @@ def test_latency_zero_reproduces_the_trace_recorded_before_declared_latency(
         progress=False,
         report=False,
         max_sim_s=cap_s,
-        overrides=BEFORE_ISSUE_12,
+        overrides=RECORDED_ON,
     )
     run_scenario(config)
     with (config.out / "trace.csv").open() as f:
