@@ -60,6 +60,7 @@ from deploy.record import Recorder, metrics, write_trace
 from deploy.services import CONTROLLERS, SERVICE_MODULES
 from services.mixer.criteria import CRITERIA, MixerParams
 from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
+from sim_bridge import realism
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import Scenario, ScenarioError, catalogue, load_scenario
 
@@ -516,6 +517,7 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         help="a service's parameter, VALUE in TOML (repeatable; every parameter is in its "
         "service's params.toml); checked before anything starts",
     )
+    add_realism_arg(parser)
     parser.add_argument(
         "--compose",
         nargs="?",
@@ -547,6 +549,23 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--log-level", default="WARNING", help="this process's log level (default WARNING)"
     )
+
+
+def add_realism_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--realism",
+        action="store_true",
+        help="the sensor and actuation errors of a real robot (sim_bridge/realism.toml: laser "
+        "noise, dropped beams and a turned mount; image noise, motion blur, a miscalibrated "
+        "focal length and a small print of the tag; a slipping wheel and a delayed command), "
+        "as --set sim.NAME=VALUE before any --set given (docs/design.md#realism)",
+    )
+
+
+def with_realism(realism_on: bool, overrides: Sequence[str]) -> list[str]:
+    """The run's ``--set`` overrides, the ``--realism`` set first when asked (a ``--set`` of
+    the same name, coming later, wins)."""
+    return [*(realism.overrides() if realism_on else []), *overrides]
 
 
 def catalogue_text() -> str:
@@ -608,7 +627,7 @@ def main(argv: Sequence[str], command: str = "run") -> int:
         args.profile,
         args.namespace,
         args.port,
-        args.overrides,
+        with_realism(args.realism, args.overrides),
         max_sim_s=args.max_sim_s,
         compose=args.compose,
         record=args.record,

@@ -26,7 +26,14 @@ from common.params import PROFILES
 from common.robot import load_robot
 from deploy.launch import setting
 from deploy.record import OUTCOMES
-from deploy.run import RunConfig, checked_scenario, checked_settings, run_scenario
+from deploy.run import (
+    RunConfig,
+    add_realism_arg,
+    checked_scenario,
+    checked_settings,
+    run_scenario,
+    with_realism,
+)
 from services.mixer.criteria import CRITERIA
 from sim_bridge.scenario import ScenarioError, catalogue
 
@@ -299,6 +306,7 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
     parser.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="SERVICE.NAME=VALUE"
     )
+    add_realism_arg(parser)
     parser.add_argument(
         "--max-sim-s",
         type=float,
@@ -317,14 +325,15 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
     configure_logging(args.log_level, "suite")
     signal.signal(signal.SIGTERM, _interrupt)  # as Ctrl-C: every run stops and writes its record
     started = time.monotonic()
+    overrides = with_realism(args.realism, args.overrides)
     try:
         runs = run_suite(
             scenarios_of(args.rooms),
-            criteria_of(args.criterion, args.overrides),
+            criteria_of(args.criterion, overrides),
             choices(args.profile, PROFILES),
             args.clock,
             args.out,
-            args.overrides,
+            overrides,
             args.max_sim_s,
             args.jobs,
             args.rooms,

@@ -4,8 +4,11 @@ within the robot's limits (docs/design.md#robot). Pure bookkeeping: no MuJoCo he
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from common.robot import Robot
+
+DUE_TOLERANCE_S = 1e-9  # sim times are sums of ticks: a command due at a tick is due there
 
 
 def clamp(value: float, limit: float) -> float:
@@ -37,10 +40,13 @@ class BaseDrive:
     (v in m/s, ω in rad/s) clamped to |v| <= max_linear, |ω| <= max_angular; zero once it is
     older than ``cmd_vel_timeout_s`` of sim time (or before the first); the velocity actually
     commanded moves towards that target within the acceleration limits, one control tick at
-    a time."""
+    a time. With ``delay_s`` (realism) a command takes effect that much later than it came,
+    as a real base's drive electronics and bus add."""
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, delay_s: float = 0.0) -> None:
         self._robot = robot
+        self._delay_s = delay_s
+        self._pending: deque[tuple[float, tuple[float, float], float]] = deque()
         self._target = (0.0, 0.0)
         self._stamp_s = -math.inf
         self.v_mps = 0.0
@@ -50,11 +56,17 @@ class BaseDrive:
         """A ``cmd_vel`` that arrived at sim time ``time_s`` (s); what was clamped (None if
         nothing was), for the log."""
         r = self._robot
-        self._target = (clamp(v_mps, r.max_linear_mps), clamp(omega_radps, r.max_angular_radps))
-        self._stamp_s = time_s
-        return _clamped(
-            ("v", v_mps, self._target[0], "m/s"), ("ω", omega_radps, self._target[1], "rad/s")
-        )
+        target = (clamp(v_mps, r.max_linear_mps), clamp(omega_radps, r.max_angular_radps))
+        if self._delay_s > 0:
+            self._pending.append((time_s + self._delay_s, target, time_s))
+        else:
+            self._target, self._stamp_s = target, time_s
+        return _clamped(("v", v_mps, target[0], "m/s"), ("ω", omega_radps, target[1], "rad/s"))
+
+    def _take_due(self, time_s: float) -> None:
+        """The delayed commands due by ``time_s`` into effect, in the order they came."""
+        while self._pending and self._pending[0][0] <= time_s + DUE_TOLERANCE_S:
+            _, self._target, self._stamp_s = self._pending.popleft()
 
     @property
     def stamp_s(self) -> float:
@@ -73,6 +85,7 @@ class BaseDrive:
     def update(self, time_s: float, dt_s: float) -> tuple[float, float]:
         """Advance the commanded velocity by one tick of ``dt_s`` starting at ``time_s``;
         return the wheel speeds (rad/s) to drive."""
+        self._take_due(time_s)
         v, omega = self.target(time_s)
         r = self._robot
         self.v_mps = rate_limit(self.v_mps, v, r.max_linear_accel_mps2 * dt_s)

@@ -108,6 +108,7 @@ def build(
             depth=params.depth_camera,
             slots=params.render_slots,
             drop_when_busy=not node.lockstep,
+            params=params,
         )
         if params.render_worker
         else None

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from common import params
-from common.params import NonNegative, NonNegativeInt, Positive, PositiveInt
+from common.params import Finite, NonNegative, NonNegativeInt, Positive, PositiveInt
 from common.ros2_wire import DISTRIBUTIONS as ROS2_DISTRIBUTIONS
 from common.ros2_wire import MODES as ROS2_MODES
 from common.ros2_wire import Layout
@@ -22,8 +22,16 @@ class SimParams:
 
     physics_timestep_s: Positive
     control_period_s: Positive
+    realism_seed: NonNegativeInt
     laser_noise_std_m: NonNegative
-    laser_noise_seed: NonNegativeInt
+    laser_dropout: Annotated[float, params.Range(ge=0.0, lt=1.0)]
+    laser_yaw_error_deg: Finite
+    image_noise_std: NonNegative
+    motion_blur_exposure_s: NonNegative
+    camera_f_error: Annotated[float, params.Range(ge=-0.5, le=0.5)]
+    tag_scale: Positive
+    wheel_slip: list[Annotated[float, params.Range(ge=-0.5, le=0.5)]]
+    command_delay_ticks: NonNegativeInt
     wheel_width_m: Positive
     wheel_mass_kg: Positive
     wheel_friction: Positive
@@ -70,6 +78,8 @@ class SimParams:
         )
 
     def check(self) -> None:
+        if len(self.wheel_slip) != 2:
+            raise params.ParamError("parameter 'wheel_slip': expected 2 values (left, right)")
         if len(self.head_size_m) != 3:
             raise params.ParamError("parameter 'head_size_m': expected 3 sizes > 0")
         ratio = self.control_period_s / self.physics_timestep_s

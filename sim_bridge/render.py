@@ -24,6 +24,7 @@ import mujoco
 
 from common.messages import Image
 from common.robot import Robot
+from sim_bridge.params import SimParams
 from sim_bridge.sensors import Camera, DepthCamera
 
 log = logging.getLogger(__name__)
@@ -63,11 +64,13 @@ class RenderWorker:
         depth: bool,
         slots: int,
         drop_when_busy: bool,
+        params: SimParams | None = None,
     ) -> None:
         self._model = model
         self._robot = robot
         self._deliver = deliver
         self._depth = depth
+        self._params = params
         self._drop_when_busy = drop_when_busy
         self._free: queue.SimpleQueue[mujoco.MjData] = queue.SimpleQueue()
         for _ in range(slots):
@@ -111,7 +114,7 @@ class RenderWorker:
     def _run(self) -> None:
         camera = depth_camera = None
         try:
-            camera = Camera(self._model, self._robot)
+            camera = Camera(self._model, self._robot, self._params)
             depth_camera = DepthCamera(self._model, self._robot) if self._depth else None
         except BaseException as exc:  # no EGL, say: said at the next capture
             self.error = exc

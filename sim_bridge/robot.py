@@ -60,6 +60,7 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
     body_height = robot.body_height_m - params.base_clearance_m
     pan_limit = robot.head_pan_limit_rad
     px, py = principal_offset_px(robot)
+    f_px = robot.camera_f_px * (1.0 + params.camera_f_error)  # realism: calibrated ≠ real
     w, h = robot.camera_width_px, robot.camera_height_px
     hx, hy, hz = (s / 2 for s in params.head_size_m)
     torque = params.wheel_max_torque_nm
@@ -145,11 +146,12 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
         <body name="head_2_link">
           <joint name="{robot.head_tilt_joint}" class="head" axis="0 1 0"/>
           <geom name="xtion" class="head" size="{_n(hx / 2, hy / 2, hz / 2)}"/>
-          <!-- R camera_width_px, camera_height_px, camera_f_px, camera_cx_px, camera_cy_px:
+          <!-- R camera_width_px, camera_height_px, camera_f_px (times 1 + P camera_f_error),
+               camera_cx_px, camera_cy_px:
                level, looking along the head's x; sensorsize in pixels, so one length unit
                is one pixel; principalpixel from principal_offset_px() -->
           <camera name="{CAMERA}" xyaxes="0 -1 0 0 0 1" resolution="{w} {h}"
-                  sensorsize="{w} {h}" focalpixel="{_n(robot.camera_f_px, robot.camera_f_px)}"
+                  sensorsize="{w} {h}" focalpixel="{_n(f_px, f_px)}"
                   principalpixel="{_n(px, py)}"/>
         </body>
       </body>

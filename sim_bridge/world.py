@@ -227,10 +227,11 @@ def tag_texture(tag_id: int, params: SimParams) -> np.ndarray:
 
 def tag_xml(scenario: Scenario, params: SimParams) -> str:
     """The tag plate: a thin box whose +x face carries the texture; that face's centre is at
-    ``target.position`` (the box centre sits half a thickness behind it)."""
+    ``target.position`` (the box centre sits half a thickness behind it). Its side is the
+    declared size times ``tag_scale`` (1: printed as declared)."""
     target = scenario.target
     cells, plate_cells = tag_cells(params)
-    half_side = target.size * plate_cells / cells / 2
+    half_side = target.size * params.tag_scale * plate_cells / cells / 2  # realism: as printed
     t = params.tag_thickness_m / 2
     yaw = target.yaw_rad
     x, y, z = target.position

@@ -94,7 +94,7 @@ def test_table_laser_sees_only_the_legs(make_sim) -> None:
 
 
 def test_noise_is_seeded_gaussian(make_sim, sim_params, scenario_of) -> None:
-    noisy = params.replace(sim_params, laser_noise_std_m=0.01, laser_noise_seed=7)
+    noisy = params.replace(sim_params, laser_noise_std_m=0.01, realism_seed=7)
     scenario = scenario_of([BOX])
     exact = make_sim(scenario).cast_scan().ranges.astype(float)
     first = make_sim(scenario, params=noisy).cast_scan().ranges.astype(float)

@@ -8,7 +8,11 @@ import threading
 import numpy as np
 import pytest
 
+from common import params
 from common.messages import Image
+from sim_bridge import realism
+from sim_bridge.params import PARAMS_FILE as SIM_PARAMS_FILE
+from sim_bridge.params import SimParams
 from sim_bridge.render import Frame, RenderWorker
 from sim_bridge.scenario import load_scenario
 
@@ -20,13 +24,20 @@ def drive(sim, ticks: int) -> None:
         sim.advance()
 
 
-@pytest.mark.parametrize("depth", [False, True], ids=["image", "image+depth"])
+@pytest.mark.parametrize(
+    ("depth", "errors"),
+    [(False, False), (True, False), (False, True)],
+    ids=["image", "image+depth", "image+realism"],
+)
 def test_the_worker_renders_the_captured_state_as_an_in_line_render_does(
-    make_sim, robot, depth
+    make_sim, robot, sim_params, depth, errors
 ) -> None:
     """Each capture is rendered after the sim has stepped on (the copy, not the live state),
-    and equals the in-line render of the state at the capture, pixel for pixel."""
-    sim = make_sim(load_scenario("table_chair"), camera=True, depth=depth)
+    and equals the in-line render of the state at the capture, pixel for pixel: with the
+    ``--realism`` set too (its noise drawn for the frame's stamp, its blur from the copy's
+    velocities)."""
+    p = params.load(SimParams, SIM_PARAMS_FILE, realism.settings()) if errors else sim_params
+    sim = make_sim(load_scenario("table_chair"), camera=True, depth=depth, params=p)
     got: list[tuple[str, Image]] = []
     release = threading.Event()
 
@@ -34,7 +45,9 @@ def test_the_worker_renders_the_captured_state_as_an_in_line_render_does(
         release.wait()  # the worker renders only once the sim has moved on
         got.append((kind, image))
 
-    worker = RenderWorker(sim.model, robot, deliver, depth=depth, slots=3, drop_when_busy=False)
+    worker = RenderWorker(
+        sim.model, robot, deliver, depth=depth, slots=3, drop_when_busy=False, params=p
+    )
     expected: list[tuple[str, np.ndarray]] = []
     try:
         for _ in range(3):

@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 
 from common import params
+from sim_bridge import realism
+from sim_bridge.params import PARAMS_FILE as SIM_PARAMS_FILE
+from sim_bridge.params import SimParams
 from sim_bridge.scenario import load_scenario
 
 
@@ -57,8 +60,15 @@ def encoded(ticks: list) -> list[bytes]:
     return out
 
 
-def test_same_inputs_give_bit_identical_outputs(make_sim, sim_params) -> None:
-    noisy = params.replace(sim_params, laser_noise_std_m=0.01)
+@pytest.mark.parametrize("errors", ["laser_noise", "realism"])
+def test_same_inputs_give_bit_identical_outputs(make_sim, sim_params, errors) -> None:
+    """Seeded: the same run twice, with the laser's noise or the whole ``--realism`` set (its
+    noise drawn per stamp, the commands delayed, the wheels slipping), gives the same bytes."""
+    noisy = (
+        params.replace(sim_params, laser_noise_std_m=0.01)
+        if errors == "laser_noise"
+        else params.load(SimParams, SIM_PARAMS_FILE, realism.settings())
+    )
     scenario = load_scenario("armchair")
     a = encoded(run(make_sim(scenario, camera=True, params=noisy), 60))
     b = encoded(run(make_sim(scenario, camera=True, params=noisy), 60))
