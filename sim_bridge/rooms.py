@@ -46,7 +46,14 @@ from typing import Any
 import numpy as np
 
 from common import params
-from common.params import Degrees, NonNegative, NonNegativeInt, Positive, PositiveInt
+from common.params import (
+    Degrees,
+    NonNegative,
+    NonNegativeInt,
+    Positive,
+    PositiveInt,
+    parse_override,
+)
 from common.robot import Robot, load_robot
 from common.scenario_file import ScenarioError
 from sim_bridge.scenario import OBSTACLE_TYPES, Obstacle, Scenario, Wall, parse_scenario
@@ -55,6 +62,9 @@ from sim_bridge.world import obstacle_parts
 log = logging.getLogger(__name__)
 
 PARAMS_FILE = Path(__file__).with_name("rooms.toml")
+# The harder rooms: each file's values replace rooms.toml's ("normal" is rooms.toml alone).
+DIFFICULTY_FILES = {"hard": Path(__file__).with_name("rooms_hard.toml")}
+DIFFICULTIES = ("normal", *DIFFICULTY_FILES)
 INDEX_FILE = "rooms.json"
 ROOM_NAME = "room_{:03d}"
 ROOM_FILE_PATTERN = re.compile(r"room_\d{3,}\.toml")
@@ -82,6 +92,8 @@ class RoomParams:
     blocker_goal_m: NonNegative
     blocker_offset_m: NonNegative
     scatter_lateral_m: NonNegative
+    goal_walls: list[NonNegativeInt]
+    goal_wall_distance_m: list[Positive]
     box_side_m: list[Positive]
     box_height_m: list[Positive]
     cylinder_radius_m: list[Positive]
@@ -121,6 +133,9 @@ class RoomParams:
         low, high = self.obstacle_count
         if len(self.obstacle_count) != 2 or not 1 <= low <= high:
             raise params.ParamError("parameter 'obstacle_count': expected [low, high], 1 <= low")
+        low, high = self.goal_walls
+        if len(self.goal_walls) != 2 or not low <= high:
+            raise params.ParamError("parameter 'goal_walls': expected [low, high], low <= high")
         tops = {name: getattr(self, name)[1] for name in ranges if name.endswith("_height_m")}
         tops["sphere_radius_m"] = 2 * self.sphere_radius_m[1]
         for name, top in tops.items():
@@ -130,8 +145,14 @@ class RoomParams:
                 )
 
 
-def load_room_params(overrides: Iterable[str] | Mapping[str, Any] = ()) -> RoomParams:
-    room_params = params.load(RoomParams, PARAMS_FILE, overrides)
+def load_room_params(
+    overrides: Iterable[str] | Mapping[str, Any] = (), difficulty: str = "normal"
+) -> RoomParams:
+    """``rooms.toml``, then the difficulty's file (:data:`DIFFICULTY_FILES`) over it, then
+    ``overrides``."""
+    given = overrides.items() if isinstance(overrides, Mapping) else map(parse_override, overrides)
+    harder = params.read_toml(DIFFICULTY_FILES[difficulty]) if difficulty != "normal" else {}
+    room_params = params.load(RoomParams, PARAMS_FILE, {**harder, **dict(given)})
     room_params.check()
     return room_params
 
@@ -536,7 +557,7 @@ def _tag_problems(scenario: Scenario, robot: Robot, p: RoomParams) -> list[str]:
 
 
 def _count_problems(scenario: Scenario, _: Robot, p: RoomParams) -> list[str]:
-    low, high = p.obstacle_count
+    low, high = p.obstacle_count[0] + p.goal_walls[0], p.obstacle_count[1] + p.goal_walls[1]
     n = len(scenario.obstacles)
     return [] if low <= n <= high else [f"{n} obstacles, not {low}-{high}"]
 
@@ -738,10 +759,22 @@ def _line_point(scenario: Scenario, robot: Robot, along: float, beside: float) -
 
 
 def _candidate_centre(
-    rng: np.random.Generator, scenario: Scenario, robot: Robot, blocker: bool, p: RoomParams
+    rng: np.random.Generator,
+    scenario: Scenario,
+    robot: Robot,
+    blocker: bool,
+    p: RoomParams,
+    near_goal: bool = False,
 ) -> np.ndarray | None:
     """Where to try an obstacle: the blocker on the line between blocker_start_m and
-    blocker_goal_m; the others anywhere beside the line up to the goal. None: too short."""
+    blocker_goal_m; a goal wall goal_wall_distance_m from the goal base pose, any way round;
+    the others anywhere beside the line up to the goal. None: too short."""
+    if near_goal:
+        distance = rng.uniform(*p.goal_wall_distance_m)
+        angle = rng.uniform(-math.pi, math.pi)
+        return np.array(goal_xy(scenario, robot)) + distance * np.array(
+            [math.cos(angle), math.sin(angle)]
+        )
     length = math.dist(start_xy(scenario), goal_xy(scenario, robot))
     if blocker:
         if length - p.blocker_goal_m < p.blocker_start_m:
@@ -772,12 +805,13 @@ def _place(
     kind: str,
     robot: Robot,
     p: RoomParams,
+    near_goal: bool = False,
 ) -> dict[str, Any] | None:
     """An obstacle of type ``kind`` added to ``placed`` breaking no constraint, or None."""
     blocker = not placed
     for _ in range(p.obstacle_tries):
         scenario = parse_scenario(room_data(name, "", target, placed, p), name)
-        centre = _candidate_centre(rng, scenario, robot, blocker, p)
+        centre = _candidate_centre(rng, scenario, robot, blocker, p, near_goal)
         if centre is None:
             return None
         candidate = draw_obstacle(rng, kind, centre, p)
@@ -815,6 +849,13 @@ def _attempt(
         if obstacle is None:
             return None, f"no place for obstacle {k} ({kind})"
         placed.append(obstacle)
+    # drawn only when asked: the normal rooms' random stream stays as it was before
+    walls = int(rng.integers(p.goal_walls[0], p.goal_walls[1] + 1)) if p.goal_walls[1] else 0
+    for k in range(walls):
+        wall = _place(rng, name, target, placed, "wall", robot, p, near_goal=True)
+        if wall is None:
+            return None, f"no place for goal wall {k}"
+        placed.append(wall)
     scenario = parse_scenario(room_data(name, "", target, placed, p), name)
     problems = room_problems(scenario, robot, p)
     if problems:
@@ -877,7 +918,9 @@ def room_toml(data: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_rooms(count: int, seed: int, out: Path, robot: Robot, p: RoomParams) -> dict[str, Any]:
+def write_rooms(
+    count: int, seed: int, out: Path, robot: Robot, p: RoomParams, difficulty: str = "normal"
+) -> dict[str, Any]:
     """Write ``count`` rooms and :data:`INDEX_FILE` into ``out``; return the index. Room files
     of an earlier run beyond ``count`` are removed, so the folder holds this set only."""
     out.mkdir(parents=True, exist_ok=True)
@@ -897,7 +940,7 @@ def write_rooms(count: int, seed: int, out: Path, robot: Robot, p: RoomParams) -
         if ROOM_FILE_PATTERN.fullmatch(stale.name) and stale.name not in rooms:
             stale.unlink()
             log.info("removed %s of an earlier run", stale)
-    index = {"seed": seed, "rooms": rooms}
+    index = {"seed": seed, "difficulty": difficulty, "rooms": rooms}
     (out / INDEX_FILE).write_text(json.dumps(index, indent=2) + "\n", encoding="utf-8")
     return index
 
@@ -921,18 +964,29 @@ def main(argv: Sequence[str], command: str = "rooms") -> int:
     parser.add_argument("--count", type=_count, default=20, help="rooms to write (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="the random seed (default 0)")
     parser.add_argument("--out", type=Path, default=Path("out/rooms"), help="default out/rooms")
+    parser.add_argument(
+        "--difficulty",
+        choices=DIFFICULTIES,
+        default="normal",
+        help="normal: rooms.toml; hard: rooms_hard.toml over it (4-8 obstacles, clutter near "
+        "the way, 0.8 m gaps, the tag turned up to 60 deg, walls near the goal)",
+    )
     args = parser.parse_args(list(argv))
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     began = time.monotonic()
     try:
-        index = write_rooms(args.count, args.seed, args.out, load_robot(), load_room_params())
+        room_params = load_room_params(difficulty=args.difficulty)
+        index = write_rooms(
+            args.count, args.seed, args.out, load_robot(), room_params, args.difficulty
+        )
     except (RoomError, params.ParamError, ScenarioError) as exc:
         log.error("reactive-nav %s: %s", command, exc)
         return 1
     lengths = [room["shortest_path_m"] for room in index["rooms"].values()]
     log.info(
-        "wrote %d rooms (seed %d) and %s to %s in %.1f s; shortest paths %.2f-%.2f m",
+        "wrote %d %s rooms (seed %d) and %s to %s in %.1f s; shortest paths %.2f-%.2f m",
         args.count,
+        args.difficulty,
         args.seed,
         INDEX_FILE,
         args.out,

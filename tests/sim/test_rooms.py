@@ -277,3 +277,48 @@ def test_an_impossible_room_is_a_clear_error(robot: Robot) -> None:
     )
     with pytest.raises(rooms.RoomError, match="no valid room in 3 tries"):
         rooms.generate_room(0, 3, robot, narrow)
+
+
+HARD_SEED, HARD_COUNT = 11, 8
+
+
+@pytest.fixture(scope="module")
+def hard(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("hard")
+    argv = ["--count", str(HARD_COUNT), "--seed", str(HARD_SEED), "--out", str(out)]
+    assert rooms.main([*argv, "--difficulty", "hard"]) == 0
+    return out
+
+
+def test_hard_rooms_are_crowded_narrow_and_turned_yet_solvable(hard: Path, robot: Robot) -> None:
+    """``--difficulty hard``: rooms_hard.toml over rooms.toml. Every room holds every check
+    at the hard values: 4-8 obstacles and 1-2 walls near the goal, a corridor only 0.8 m
+    wide required (and found), the tag turned up to 60°; and together they are harder than
+    the normal rooms: more obstacles, some gap under 1.2 m, some tag turned past 10°."""
+    p = rooms.load_room_params(difficulty="hard")
+    assert (p.obstacle_count, p.corridor_width_m, p.tag_yaw_jitter_deg) == ([4, 8], 0.8, 60.0)
+    index = json.loads((hard / rooms.INDEX_FILE).read_text())
+    assert index["difficulty"] == "hard"
+    narrow = turned = 0
+    for file in sorted(hard.glob("room_*.toml")):
+        scenario = load_scenario(file)
+        assert rooms.room_problems(scenario, robot, p) == [], file.name
+        assert 5 <= len(scenario.obstacles) <= 10
+        goal = rooms.goal_xy(scenario, robot)
+        near = [
+            o for o in scenario.obstacles if o.type == "wall" and rooms.clearance_m(o, goal) < 1.5
+        ]
+        assert near, f"{file.name}: no wall near the goal"
+        narrow += not rooms.corridor_exists(scenario, robot, 1.2, p.cell_m, p.room_margin_m)
+        x, y, _ = scenario.target.position
+        back = math.degrees(math.atan2(-y, -x))
+        turned += abs((scenario.target.yaw_deg - back + 180) % 360 - 180) > 10
+    assert narrow >= 1 and turned >= HARD_COUNT // 2, (narrow, turned)
+
+
+def test_a_difficulty_is_a_file_over_the_normal_one() -> None:
+    normal, hard_p = rooms.load_room_params(), rooms.load_room_params(difficulty="hard")
+    assert normal.goal_walls == [0, 0] and hard_p.goal_walls == [1, 2]
+    assert hard_p.box_side_m == normal.box_side_m  # what the file does not name stays
+    over = rooms.load_room_params(["corridor_width_m=1.0"], difficulty="hard")
+    assert over.corridor_width_m == 1.0  # an override over both
