@@ -105,11 +105,18 @@ def update_goal(
     return GoalEstimate(carry_pose(estimate.pose, *moved), odometry)
 
 
-def posture_command(goal: tuple[float, float, float], gains: PostureGains) -> tuple[float, float]:
+def posture_command(
+    goal: tuple[float, float, float], gains: PostureGains, in_place_m: float = 0.0
+) -> tuple[float, float]:
     """(v, ω) towards ``goal`` (robot frame), forward only: ``v`` falls with ``cos α`` and
-    is zero while the goal is behind, where the base turns towards it in place."""
+    is zero while the goal is behind, where the base turns towards it in place. Within
+    ``in_place_m`` of the goal's position it turns in place to the goal's heading
+    (ω = k_α·heading): there α, the bearing of a point the base stands on, is noise, and
+    the polar law bangs ω between its limits (two_l_sofas: ±1 rad/s for 12 s)."""
     x, y, heading = goal
     rho = math.hypot(x, y)
+    if rho < in_place_m:
+        return 0.0, gains.alpha * heading
     alpha = math.atan2(y, x)
     beta = _wrap(heading - alpha)
     v = max(gains.rho * rho * math.cos(alpha), 0.0)

@@ -100,6 +100,7 @@ class MixerParams:
     pose_gain_beta: Annotated[float, Range(lt=0)]
     pose_handoff_m: Positive
     pose_handoff_deg: Degrees
+    in_place_hysteresis: Annotated[float, Range(ge=1.0)]
     leave_aligned_deg: Degrees
     leave_lookahead_m: NonNegative
     leave_near_m: NonNegative
@@ -204,6 +205,9 @@ class MixerState:
     pinned_since_s: float | None = None  # the head on its stop in an IBVS state since
     goal_pose: GoalEstimate | None = None  # where the base should end, from the tag
     approaching: bool = False  # on the pose approach's leg
+    turning_in_place: bool = (
+        False  # on its last part: on the goal's position, turning to its heading
+    )
     reversed_m: float = 0.0  # commanded backwards beyond where the base last drove forward to
 
 
@@ -417,14 +421,16 @@ def pose_approach(
     leaving: bool,
     params: MixerParams,
     robot: Robot | None,
-) -> tuple[float | None, bool, tuple[float, float, float] | None]:
-    """(pinned since, approaching, (v, ω, head target) or None): the pose approach
+) -> tuple[float | None, bool, bool, tuple[float, float, float] | None]:
+    """(pinned since, approaching, turning in place, (v, ω, head target) or None): the pose
+    approach
     (``pose_approach``, :mod:`services.mixer.approach`). It starts when, in an IBVS state with
     the tag in view, the head has been on its stop for ``pose_approach_after_s``, or when the
     circle is left for the goal (``leaving``); it drives to the goal pose placed from the
     latest detection and carried by odometry since, the head on the tag's estimate, and gives
-    the image back to IBVS within ``pose_handoff_m`` and ``pose_handoff_deg`` of it. A spiral
-    state ends it."""
+    the image back to IBVS within ``pose_handoff_m`` and ``pose_handoff_deg`` of it; on the
+    goal's position it turns in place to its heading (:func:`reach_m`). A spiral state ends
+    it."""
     if (
         not params.pose_approach
         or robot is None
@@ -432,22 +438,33 @@ def pose_approach(
         or goal_pose is None
         or inputs.odometry is None
     ):
-        return None, False, None
+        return None, False, False, None
     limit = robot.head_pan_limit_rad
     since = None
     if features is not None and abs(inputs.head_pan) >= limit - HEAD_LIMIT_MARGIN_RAD:
         since = inputs.t_s if state.pinned_since_s is None else state.pinned_since_s
     started = since is not None and inputs.t_s - since >= params.pose_approach_after_s
     if not (state.approaching or started or leaving):
-        return since, False, None
-    handoff = math.radians(params.pose_handoff_deg)
-    if at_goal(goal_pose.pose, params.pose_handoff_m, handoff):
-        return None, False, None
-    v, omega = posture_command(goal_pose.pose, params.posture_gains)
+        return since, False, False, None
+    reach = reach_m(state, params)
+    if at_goal(goal_pose.pose, reach, math.radians(params.pose_handoff_deg)):
+        return None, False, False, None
+    v, omega = posture_command(goal_pose.pose, params.posture_gains, reach)
     head = (
         inputs.head_pan if tag.point is None else pan_towards(tag.point, robot.head_delta_m, limit)
     )
-    return since, True, (v, omega, head)
+    turning = math.hypot(*goal_pose.pose[:2]) < reach
+    return since, True, turning, (v, omega, head)
+
+
+def reach_m(state: MixerState, params: MixerParams) -> float:
+    """How near the goal's position counts as on it: ``pose_handoff_m``, and once the base
+    turns in place there, ``in_place_hysteresis`` times that, so that the estimate's jitter
+    about the edge does not hand the base back to the polar law for a tick (whose α, the
+    bearing of a point under the base, is noise: a spike of ω to its limit). Within it the
+    base hands over as soon as it heads right, so it never stands still short of it."""
+    scale = params.in_place_hysteresis if state.turning_in_place else 1.0
+    return params.pose_handoff_m * scale
 
 
 def _leave_when_clear(
@@ -580,7 +597,7 @@ def _driving(
     """The IBVS state's command that the transitions judge: the pose approach's while its leg
     runs, else IBVS's (zero without fresh features)."""
     if state.approaching and goal_pose is not None:
-        return (*posture_command(goal_pose.pose, params.posture_gains), 0.0)
+        return (*posture_command(goal_pose.pose, params.posture_gains, reach_m(state, params)), 0.0)
     return ibvs or (0.0, 0.0, 0.0)
 
 
@@ -694,7 +711,7 @@ def step(
         and leave_towards_goal(inputs, goal_pose, params, robot)
     )
     machine = 3 if leaving else machine
-    pinned_since, approaching, approach = pose_approach(
+    pinned_since, approaching, turning, approach = pose_approach(
         state, inputs, features, tag, goal_pose, machine, leaving, params, robot
     )
     new = replace(
@@ -704,6 +721,7 @@ def step(
         pinned_since_s=pinned_since,
         goal_pose=goal_pose,
         approaching=approaching,
+        turning_in_place=turning,
     )
     mode = _mode(machine)
     if mode == MODE_SPIRAL:

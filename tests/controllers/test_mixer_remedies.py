@@ -362,12 +362,55 @@ def test_the_posture_law_brings_a_unicycle_to_the_goal_forward_only(goal) -> Non
     for _ in range(int(60 / dt)):
         if at_goal(target, *handoff):
             return
-        v, omega = posture_command(target, gains)
+        v, omega = posture_command(target, gains, DEFAULT.pose_handoff_m)
         assert v >= 0.0
         v = min(v, ROBOT.max_linear_mps)
         omega = float(np.clip(omega, -ROBOT.max_angular_radps, ROBOT.max_angular_radps))
         target = carry_pose(target, v * dt, omega * dt)
     pytest.fail(f"not at the goal after 60 s: {target}")
+
+
+def test_on_the_goal_position_the_posture_law_turns_in_place_to_its_heading() -> None:
+    """The base on the goal's position, 60° off its heading, the estimate jittering by 2 cm:
+    the polar law's α (the bearing of a point under the base) flips with the jitter and ω
+    with it, between the base's limits; within pose_handoff_m the base turns in place,
+    steadily, to the heading, and the approach hands over."""
+    gains, handoff_m = DEFAULT.posture_gains, DEFAULT.pose_handoff_m
+    jitter = [(0.02, 0.01), (-0.015, 0.02), (0.01, -0.02), (-0.02, -0.01)]
+    heading = math.radians(60.0)
+    polar = [limited(*posture_command((x, y, heading), gains))[1] for x, y in jitter]
+    assert max(polar) > 0.5 and min(polar) < -0.5  # bang-bang on the noise
+    in_place = [posture_command((x, y, heading), gains, handoff_m) for x, y in jitter]
+    assert all(v == 0.0 and omega == pytest.approx(gains.alpha * heading) for v, omega in in_place)
+    target, dt = (0.02, 0.01, heading), 0.01
+    for _ in range(int(10 / dt)):
+        if at_goal(target, handoff_m, math.radians(DEFAULT.pose_handoff_deg)):
+            return
+        v, omega = limited(*posture_command(target, gains, handoff_m))
+        target = carry_pose(target, v * dt, omega * dt)
+    pytest.fail(f"not turned to the goal's heading in 10 s: {target}")
+
+
+def test_turning_in_place_the_base_stays_on_the_goal_position_through_the_estimates_jitter() -> (
+    None
+):
+    """On the goal's position, 40° off its heading: the mixer turns the base in place. The
+    estimate then jitters 0.15 m off (past pose_handoff_m, within twice it): it keeps
+    turning in place, where without the hysteresis the polar law would take one tick."""
+    odometry = Odometry(0.0, 0.0)
+    heading = math.radians(40.0)
+    state = MixerState(goal_pose=GoalEstimate((0.05, 0.0, heading), odometry), approaching=True)
+    tick = replace(inputs(0.0, head=0.3), odometry=odometry)
+    state, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+    assert state.turning_in_place and out.v == 0.0
+    assert out.omega == pytest.approx(DEFAULT.pose_gain_alpha * heading)
+    jittered = replace(state, goal_pose=GoalEstimate((-0.15, 0.02, heading), odometry))
+    state, out = step(jittered, replace(tick, t_s=0.01), DEFAULT, GOAL, ROBOT)
+    assert state.turning_in_place and out.v == 0.0
+    assert out.omega == pytest.approx(DEFAULT.pose_gain_alpha * heading)
+    fresh = replace(jittered, turning_in_place=False)  # not yet turning: the polar law
+    _, polar = step(fresh, replace(tick, t_s=0.01), DEFAULT, GOAL, ROBOT)
+    assert polar.omega != pytest.approx(DEFAULT.pose_gain_alpha * heading)
 
 
 def limited(v: float, omega: float) -> tuple[float, float]:
@@ -391,7 +434,7 @@ def test_a_head_pinned_on_its_stop_starts_the_pose_approach_which_survives_losin
     state, out = step(state, tick, DEFAULT, GOAL, ROBOT)
     goal = goal_in_robot_frame(seen, pan, TAG_SIZE, GOAL.standoff_m, ROBOT.head_delta_m)
     assert (out.v, out.omega) == pytest.approx(
-        limited(*posture_command(goal, DEFAULT.posture_gains))
+        limited(*posture_command(goal, DEFAULT.posture_gains, DEFAULT.pose_handoff_m))
     )
     assert out.v != pytest.approx(0.05)
     moved = wheels_for(0.2, 0.3, odometry)
@@ -400,7 +443,7 @@ def test_a_head_pinned_on_its_stop_starts_the_pose_approach_which_survives_losin
     assert not out.searching
     carried = carry_pose(goal, 0.2, 0.3)
     assert (out.v, out.omega) == pytest.approx(
-        limited(*posture_command(carried, DEFAULT.posture_gains))
+        limited(*posture_command(carried, DEFAULT.posture_gains, DEFAULT.pose_handoff_m))
     )
     _, thesis_out = step(MixerState(), tick, THESIS, GOAL, ROBOT)
     assert thesis_out.v == pytest.approx(0.05)  # the thesis profile has no pose approach
@@ -431,7 +474,7 @@ def test_the_circle_is_left_for_the_goal_when_the_base_heads_at_it_down_a_clear_
     left, out = step(state, tick, DEFAULT, GOAL, ROBOT)
     assert (out.state, left.approaching) == (3, True)
     assert (out.v, out.omega) == pytest.approx(
-        limited(*posture_command((3.0, 0.05, 0.5), DEFAULT.posture_gains))
+        limited(*posture_command((3.0, 0.05, 0.5), DEFAULT.posture_gains, DEFAULT.pose_handoff_m))
     )
     blocked = replace(tick, points=np.array([[1.0, 0.1], [0.0, 0.75]]))
     assert step(state, blocked, DEFAULT, GOAL, ROBOT)[1].state == 2
