@@ -16,7 +16,7 @@ from typing import Annotated
 import numpy as np
 
 from common.camera import depth_from_tag, tag_features_problem
-from common.params import OneOf, ParamError, Positive
+from common.params import NonNegative, OneOf, ParamError, Positive
 
 DEPTHS = ("fixed", "tag_size")
 GAINS = ("constant", "adaptive")
@@ -39,6 +39,7 @@ class IbvsParams:
     gain: Annotated[str, OneOf(GAINS)]
     lambda_zero: Positive
     lambda_slope: Positive
+    damping: NonNegative
 
     def check(self) -> None:
         """ParamError unless an adaptive gain rises above the constant ones near zero."""
@@ -78,6 +79,19 @@ def adaptive_gain(x: float, lambda_zero: float, lambda_inf: float, lambda_slope:
     return span * math.exp(-lambda_slope * x / span) + lambda_inf
 
 
+def damped_pinv(matrix: np.ndarray, damping: float) -> np.ndarray:
+    """The pseudo-inverse, or with ``damping`` μ > 0 the damped least-squares inverse
+    Σ σᵢ/(σᵢ² + μ²)·vᵢ·uᵢᵀ (Levenberg-Marquardt, Nakamura's singularity-robust inverse):
+    directions far stronger than μ are inverted as before, those far weaker are not
+    amplified. L·J has one such: the base turning one way and the head the other moves the
+    camera only by Δ·ω sideways (σ ≈ 1e-4 with the tag 6 m away), and the plain inverse turns
+    half a pixel of corner noise into ±0.23 rad/s of ω."""
+    if damping == 0:
+        return np.linalg.pinv(matrix)
+    u, sigma, vt = np.linalg.svd(matrix, full_matrices=False)
+    return vt.T @ np.diag(sigma / (sigma**2 + damping**2)) @ u.T
+
+
 def interaction_matrix(s: np.ndarray, depth: np.ndarray | float) -> np.ndarray:
     """L (8×3) of App. E: rows ``[0, row/z, row·col]`` and ``[-1/z, col/z, 1 + col²]``."""
     s = np.asarray(s, float).reshape(4, 2)
@@ -114,5 +128,5 @@ def ibvs_command(
     depth = depth_from_tag(s, tag_size_m) if params.depth == "tag_size" else params.depth_m
     LJ = interaction_matrix(s, depth) @ robot_jacobian(theta_p, delta_m)
     error = np.asarray(s, float) - np.asarray(s_star, float)
-    q_dot = -params.gains_at(error) * (np.linalg.pinv(LJ) @ error)
+    q_dot = -params.gains_at(error) * (damped_pinv(LJ, params.damping) @ error)
     return np.clip(q_dot, -params.limits, params.limits)

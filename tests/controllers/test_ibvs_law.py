@@ -20,6 +20,7 @@ from services.ibvs.law import (
     PARAMS_FILE,
     IbvsParams,
     adaptive_gain,
+    damped_pinv,
     ibvs_command,
     interaction_matrix,
     robot_jacobian,
@@ -80,7 +81,11 @@ def in_view(s: np.ndarray) -> bool:
         (3.0, -1.5, 0.3, 0.1),
     ],
 )
-@pytest.mark.parametrize("ibvs", [THESIS, IBVS], ids=["thesis", "default"])
+@pytest.mark.parametrize(
+    "ibvs",
+    [THESIS, IBVS, params.replace(IBVS, damping=0.01)],
+    ids=["thesis", "default", "default+damping"],
+)
 def test_every_corner_converges_within_2px_with_saturations(start, ibvs) -> None:
     q = np.array(start, float)
     dt, limits = 0.02, ibvs.limits
@@ -138,6 +143,29 @@ def test_the_adaptive_gain_converges_in_half_the_time_of_the_constant_one() -> N
     constant = seconds_to_5px(params.replace(IBVS, gain="constant"))
     adaptive = seconds_to_5px(IBVS)
     assert adaptive < 0.5 * constant, (adaptive, constant)
+
+
+def test_a_damped_inverse_keeps_corner_noise_out_of_the_base_and_head() -> None:
+    """With the tag 6 m away, half a pixel of noise on the corners: the pseudo-inverse of
+    L·J amplifies it along its weakest direction (the base one way, the head the other) into
+    ω swinging by ~0.2 rad/s; the damped inverse (μ = 0.01) keeps it under a fifth of that,
+    and its command without noise stays the pseudo-inverse's within the weak direction's
+    share. Damping 0 is the pseudo-inverse exactly."""
+    s = features(np.array([0.0, 0.3, 0.05, 0.0]))
+    rng = np.random.default_rng(0)
+    noisy = [s + rng.normal(0.0, 0.5 / ROBOT.camera_f_px, 8) for _ in range(200)]
+    damped = params.replace(IBVS, damping=0.01)
+
+    def spread(ibvs: IbvsParams) -> float:
+        commands = [ibvs_command(n, S_STAR, 0.0, ROBOT.head_delta_m, ibvs, TAG_SIZE) for n in noisy]
+        return float(np.std(np.array(commands)[:, 1]))
+
+    assert spread(IBVS) > 0.1 and spread(damped) < spread(IBVS) / 5
+    a = ibvs_command(s, S_STAR, 0.0, ROBOT.head_delta_m, IBVS, TAG_SIZE)
+    b = ibvs_command(s, S_STAR, 0.0, ROBOT.head_delta_m, damped, TAG_SIZE)
+    assert b[0] == pytest.approx(a[0])  # forward: the strong direction, untouched
+    matrix = np.random.default_rng(1).normal(size=(8, 3))
+    np.testing.assert_array_equal(damped_pinv(matrix, 0.0), np.linalg.pinv(matrix))
 
 
 def test_saturations_are_applied() -> None:
