@@ -12,7 +12,7 @@ import pytest
 from deploy.fleet import RobotResult, crosstalk, first_difference, run_fleet
 
 SCENES = ("empty", "sphere")
-MAX_SIM_S = 15.0  # each robot driving (sphere's spiral begins near 5 s); the docs run to the end
+MAX_SIM_S = 12.0  # both still driving: empty arrives at 14.8 s (the docs run to the end)
 TICKS = round(MAX_SIM_S / 0.01)
 
 
