@@ -45,12 +45,12 @@ from deploy.record import Record, Recorder, contact_episodes, write_trace
 from deploy.run import outcome_of
 from deploy.services import SERVICE_MODULES
 from sim_bridge.scenario import load_scenario, resolve
+from sim_bridge.truth import STILL_MPS, STILL_RADPS
 
 KINDS = ("kill", "hang", "break")
 HANG_S = 3.0  # a hang longer than the services' lease (2 s): their tokens go, then come back
 BREAK_S = 2.0  # the issue's network break
 NETWORK = "network"  # break's target: the router stopped, every service its client
-STILL_MPS, STILL_RADPS = 0.02, 0.05  # the base stands still below these
 REACH_TIMEOUT_S = 120.0  # wall: the sim reaching the fault's time (startup, a slow machine)
 BACK_TIMEOUT_S = 60.0  # wall: the service back after the fault
 POLL_S = 0.05
@@ -68,6 +68,7 @@ READY_LINE = re.compile(
 LOG_TIME = "%Y-%m-%d %H:%M:%S,%f"
 STALE_LINE = re.compile(r"cmd_vel stale at t=(?P<t>[0-9.]+) s")
 FOLLOWS_LINE = re.compile(r"cmd_vel at t=(?P<t>[0-9.]+) s: the base follows it")
+STILL_LINE = re.compile(r"base still at t=(?P<t>[0-9.]+) s")
 STAMPED_STALE_LINE = re.compile(r"^(?P<stamp>\S+ \S+) .*" + STALE_LINE.pattern, re.MULTILINE)
 STAMPED_FOLLOWS_LINE = re.compile(r"^(?P<stamp>\S+ \S+) .*" + FOLLOWS_LINE.pattern, re.MULTILINE)
 TOKEN_QUERY_S = 1.0
@@ -267,6 +268,14 @@ def stale_since(sim_log: str, since_epoch_s: float) -> float | None:
     if before and before[-1][1]:
         return before[-1][0]
     return next((t for stamp, t, stale in events if stale and stamp >= since_epoch_s), None)
+
+
+def still_after(sim_log: str, t0: float) -> float | None:
+    """Sim seconds from ``t0`` to the sim's first "base still" line at or after it (its
+    CommandWatch: the truth's velocity under the still thresholds with the command stale),
+    which no lost truth row can hide from a watcher on another host; None if none came."""
+    times = [float(m["t"]) for m in STILL_LINE.finditer(sim_log)]
+    return next((round(t - t0, 3) for t in times if t >= t0), None)
 
 
 def _pid(run_dir: supervise.RunDir, name: str) -> int:

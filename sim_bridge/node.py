@@ -27,7 +27,7 @@ from collections.abc import Callable
 
 from common.liveliness import Liveliness
 from common.lockstep import holdup
-from common.messages import JointTrajectory, Message, Twist
+from common.messages import JointTrajectory, Message, SimTruth, Twist
 from common.node import Node, Service, query_infos, run_service
 from common.robot import load_robot
 from common.ros2_wire import ROBOT_TOPICS
@@ -36,6 +36,7 @@ from sim_bridge.render import RenderWorker
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import load_scenario
 from sim_bridge.sim import Simulation, Tick
+from sim_bridge.truth import STILL_MPS, STILL_RADPS
 
 log = logging.getLogger(__name__)
 
@@ -209,7 +210,7 @@ def build(
                     node.dispatch(next_wall)
                     next_wall = max(next_wall, time.monotonic() - params.control_period_s)
                 tick = sim.step()
-                command_watch.check(sim)
+                command_watch.check(sim, tick.truth)
         finally:
             if worker is not None:
                 worker.close()
@@ -227,19 +228,26 @@ def build(
 
 
 class CommandWatch:
-    """Logs when the base's command goes stale (the base brakes to a stop) and when commands
-    come again, at their sim times: the sim's own account of a stop, which a cut network
-    cannot lose."""
+    """Logs when the base's command goes stale (the base brakes to a stop), when the base then
+    stands still (its true velocity under :data:`~sim_bridge.truth.STILL_MPS` and
+    ``STILL_RADPS``) and when commands come again, at their sim times: the sim's own account
+    of a stop, which a cut network cannot lose."""
 
     def __init__(self, timeout_s: float) -> None:
         self._timeout_s = timeout_s
         self._stale = True
+        self._still = True
 
-    def check(self, sim: Simulation) -> None:
+    def check(self, sim: Simulation, truth: SimTruth) -> None:
         stale, stamp_s = sim.cmd_vel_stale()
+        v, omega = truth.velocity
+        if stale and not self._still and abs(v) < STILL_MPS and abs(omega) < STILL_RADPS:
+            self._still = True
+            log.info("base still at t=%.3f s", sim.time_s)
         if stale == self._stale:
             return
         self._stale = stale
+        self._still = stale and self._still
         if stale:
             log.warning(
                 "cmd_vel stale at t=%.3f s (the last counts from t=%.3f s; timeout %g s): "

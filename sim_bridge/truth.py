@@ -14,6 +14,8 @@ from sim_bridge import robot as robot_mjcf
 from sim_bridge import world
 from sim_bridge.params import SimParams
 
+STILL_MPS, STILL_RADPS = 0.02, 0.05  # the base stands still below these (|v|, |ω|)
+
 
 class Truth:
     """Reads the truth of one model.

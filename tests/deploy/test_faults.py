@@ -25,6 +25,7 @@ from deploy.faults import (
     run_fault,
     silence_start,
     stale_since,
+    still_after,
     table_faults,
 )
 from deploy.record import Record
@@ -226,3 +227,15 @@ def test_a_network_break_stops_the_base_and_the_run_goes_on(
     assert result.stale_after_s is not None
     assert result.stale_after_s <= robot.cmd_vel_timeout_s + LOADED_SLACK_S, result
     assert result.back_after_s is not None and result.back_after_s >= 2.0
+
+
+def test_the_sim_log_says_when_the_base_stood_still_after_a_stale_command() -> None:
+    log = (
+        "sim[1] WARNING cmd_vel stale at t=4.500 s (...): the base stops\n"
+        "sim[1] INFO base still at t=5.010 s\n"
+        "sim[1] INFO cmd_vel at t=12.350 s: the base follows it\n"
+        "sim[1] INFO base still at t=20.000 s\n"
+    )
+    assert still_after(log, 4.5) == pytest.approx(0.51)
+    assert still_after(log, 6.0) == pytest.approx(14.0)
+    assert still_after(log, 21.0) is None

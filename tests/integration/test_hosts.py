@@ -21,7 +21,7 @@ import pytest
 
 from common.robot import load_robot
 from deploy import netns, supervise
-from deploy.faults import first_still, stale_since
+from deploy.faults import stale_since, still_after
 from deploy.run import RECORDER
 from deploy.services import SERVICE_MODULES
 from deploy.watch import WATCHING
@@ -42,7 +42,6 @@ SPLIT = {
 ONE_HOST = {"robot": tuple(SERVICE_MODULES)}
 WATCH_TIMEOUT_S = 300.0  # wall: a run of `empty` to its outcome on a loaded machine
 CUT_AT_S, CUT_S = 4.0, 2.0  # sim s, wall s: the control host's link cut
-TRUTH_COLUMNS = 9  # trace.csv's first columns: the truth row (deploy/record.py)
 
 
 @contextmanager
@@ -144,11 +143,11 @@ def test_the_split_realtime_run_arrives_and_a_cut_control_link_stops_the_base(
     # time lags on a loaded machine, so its progress line cannot date the cut)
     stale_t = stale_since(sim_log, cut_wall)
     assert stale_t is not None, sim_log[-2000:]
-    truth = [tuple(float(v) for v in row[:TRUTH_COLUMNS]) for row in truth_rows(out)]
-    # braking from the stale command at the base's deceleration: still within that
+    # braking from the stale command at the base's deceleration: still within that, by the
+    # sim's own log of its truth (the laptop's watcher may lose truth rows while the router
+    # drops the cut session: 6 s of them once, under load)
     braking_s = robot.max_linear_mps / robot.max_linear_accel_mps2
-    still = first_still(truth, stale_t)
-    around = [row[:7] for row in truth if stale_t - 0.2 <= row[0] <= stale_t + braking_s + 1]
-    assert still is not None and still <= braking_s + 0.5, (stale_t, still, around)
+    still = still_after(sim_log, stale_t)
+    assert still is not None and still <= braking_s + 0.5, (stale_t, still, sim_log[-2000:])
     metrics_latency = (out / "metrics.json").read_text()
     assert '"image_to_cmd": {' in metrics_latency  # the latency per stage, at the laptop

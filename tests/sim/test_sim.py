@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
 from common import params
 from sim_bridge import realism
+from sim_bridge.node import CommandWatch
 from sim_bridge.params import PARAMS_FILE as SIM_PARAMS_FILE
 from sim_bridge.params import SimParams
 from sim_bridge.scenario import load_scenario
@@ -89,3 +92,23 @@ def test_deadline_misses_reach_the_truth(make_sim) -> None:
     sim.record_deadline_miss()
     sim.record_deadline_miss()
     assert sim.step().truth.deadline_misses == 2
+
+
+def test_the_sim_says_when_its_command_went_stale_and_when_the_base_then_stood_still(
+    make_sim, robot, caplog
+) -> None:
+    """The sim's own account of a stop (sim_bridge/node.py CommandWatch): the command's
+    timeout, then the base still within its braking time, from the truth, never before."""
+    sim, watch = make_sim(load_scenario("empty")), CommandWatch(robot.cmd_vel_timeout_s)
+    caplog.set_level(logging.INFO, logger="sim_bridge.node")
+    for _ in range(100):  # 1 s at 0.5 m/s, then silence
+        sim.set_cmd_vel(0.5, 0.0)
+        watch.check(sim, sim.step().truth)
+    for _ in range(200):
+        watch.check(sim, sim.step().truth)
+    said = [r.getMessage() for r in caplog.records]
+    stale = next(float(m.split("t=")[1].split(" ")[0]) for m in said if "stale" in m)
+    still = next(float(m.split("t=")[1].split(" ")[0]) for m in said if "still" in m)
+    assert stale == pytest.approx(0.99 + robot.cmd_vel_timeout_s, abs=0.02)
+    braking_s = 0.5 / robot.max_linear_accel_mps2
+    assert stale < still <= stale + braking_s + 0.2
