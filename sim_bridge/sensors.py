@@ -64,7 +64,7 @@ class Laser:
         hit = self._geom >= 0
         return np.where(hit, self._dist, math.inf), np.where(hit, self._geom, -1)
 
-    def ranges(self, data: mujoco.MjData, stamp_ns: int = 0) -> np.ndarray:
+    def ranges(self, data: mujoco.MjData, stamp_ns: int) -> np.ndarray:
         """The ranges (m) a scan stamped ``stamp_ns`` reports: noise added and beams dropped
         (drawn for that stamp), then the REP 117 infinities."""
         distances, _ = self.cast(data)
@@ -95,7 +95,7 @@ class Laser:
 class Camera:
     """The head camera: ``mujoco.Renderer`` offscreen (``MUJOCO_GL=egl``), no shadows, no
     reflections, no multisampling; ``rgb8``, row 0 at the top. Realism (off by default):
-    motion blur while the camera turns, then pixel noise drawn for the frame's tick. Call
+    motion blur while the camera turns, then pixel noise drawn for the frame's stamp. Call
     :meth:`close`."""
 
     def __init__(
@@ -113,7 +113,7 @@ class Camera:
         root = model.joint(robot_mjcf.ROOT_JOINT).dofadr[0]
         self._yaw_dofs = [root + 5, model.joint(robot.head_pan_joint).dofadr[0]]
 
-    def pixels(self, data: mujoco.MjData, stamp_ns: int = 0) -> np.ndarray:
+    def pixels(self, data: mujoco.MjData, stamp_ns: int) -> np.ndarray:
         """The (H, W, 3) uint8 frame of the state ``data`` (the sample stamped ``stamp_ns``)."""
         self._renderer.update_scene(data, self._camera)
         pixels = self._renderer.render()
