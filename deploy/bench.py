@@ -53,8 +53,9 @@ from services.ibvs.law import IbvsParams, ibvs_command
 from services.laser_processing.bench import bench as bench_laser
 from services.laser_processing.depth import DepthMemory, fold_depth, fused_ranges
 from services.laser_processing.processing import load_params as load_laser_params
-from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
-from services.mixer.criteria import Goal, MixerInputs, MixerParams, MixerState, step
+from services.mixer.compose import step
+from services.mixer.model import PARAMS_FILE as MIXER_FILE
+from services.mixer.model import Goal, MixerInputs, MixerParams, MixerState
 from services.spiral.law import PARAMS_FILE as SPIRAL_FILE
 from services.spiral.law import SpiralParams, head_omega, latch, spiral_omega
 from sim_bridge.bench import bench_tick

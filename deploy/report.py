@@ -18,8 +18,8 @@ from common import params as params_mod
 from common.robot import Robot
 from common.topics import MIXER_STATES
 from deploy.record import RETURN_CELL_M, Record
-from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
-from services.mixer.criteria import MixerParams
+from services.mixer.model import PARAMS_FILE as MIXER_PARAMS_FILE
+from services.mixer.model import MixerParams
 from sim_bridge.scenario import Scenario
 from sim_bridge.world import obstacle_parts
 

@@ -58,8 +58,8 @@ from deploy.launch import (
 )
 from deploy.record import Recorder, metrics, write_trace
 from deploy.services import CONTROLLERS, SERVICE_MODULES
-from services.mixer.criteria import CRITERIA, MixerParams
-from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS_FILE
+from services.mixer.model import CRITERIA, MixerParams
+from services.mixer.model import PARAMS_FILE as MIXER_PARAMS_FILE
 from sim_bridge import realism
 from sim_bridge.rooms import check_placement
 from sim_bridge.scenario import Scenario, ScenarioError, catalogue, load_scenario

@@ -34,7 +34,7 @@ from deploy.run import (
     run_scenario,
     with_realism,
 )
-from services.mixer.criteria import CRITERIA
+from services.mixer.model import CRITERIA
 from sim_bridge.scenario import ScenarioError, catalogue
 
 ROOMS_INDEX = "rooms.json"

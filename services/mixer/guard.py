@@ -13,6 +13,9 @@ import math
 
 import numpy as np
 
+from common.robot import Robot
+from services.mixer.model import MixerParams
+
 ARC_SAMPLES = 8  # positions checked along the stopping arc
 
 
@@ -104,3 +107,35 @@ def corridor_clear(points: np.ndarray, half_width_m: float, length_m: float) -> 
     """Whether no return of ``points`` lies in the corridor ahead: within ``half_width_m`` of
     the heading line, in front of the base and less than ``length_m`` forward."""
     return way_clear(points, (length_m, 0.0), half_width_m)
+
+
+def guarded(
+    v: float,
+    omega: float,
+    points: np.ndarray,
+    reversed_m: float,
+    dt_s: float,
+    params: MixerParams,
+    robot: Robot,
+) -> tuple[float, bool, float]:
+    """(v, whether the guard changed it, the distance reversed since): the guard (``guard``,
+    ``guard_*``) on the command the base gets, after the limits. Forward: none onto a laser
+    return within the stopping distance (:func:`forward_blocked`). Backward, where the laser is
+    blind: at most ``guard_reverse_m`` beyond where the base last drove forward to, at a speed
+    it can stop from within what is left; driving forward gives that room back."""
+    blocked = forward_blocked(
+        points,
+        v,
+        omega,
+        robot.footprint_radius_m,
+        params.guard_margin_m,
+        robot.max_linear_accel_mps2,
+        params.guard_latency_s,
+    )
+    if blocked:
+        return 0.0, True, reversed_m
+    room = max(params.guard_reverse_m - reversed_m, 0.0)
+    slowest = -reverse_speed_limit_mps(room, robot.max_linear_accel_mps2, params.guard_latency_s)
+    slowest = max(slowest, -room / dt_s)  # nor further than the room within this tick
+    limited = max(v, slowest)
+    return limited, limited != v, max(reversed_m - limited * dt_s, 0.0)

@@ -42,15 +42,15 @@ from common.node import Node, Service, add_target_arg, restore_defaults, run_ser
 from common.odometry import Odometry
 from common.robot import load_robot
 from common.topics import MODE_IBVS
-from services.mixer.criteria import (
+from services.mixer.compose import active_behaviours, step
+from services.mixer.guard import scan_points
+from services.mixer.model import (
     PARAMS_FILE,
     Goal,
     MixerInputs,
     MixerParams,
     MixerState,
-    step,
 )
-from services.mixer.guard import scan_points
 from services.spiral.law import PARAMS_FILE as SPIRAL_PARAMS_FILE
 from services.spiral.law import SpiralParams
 
@@ -107,6 +107,10 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         robot.camera_f_px,
         math.radians(spiral.alpha_star_deg),
         target.size,
+    )
+    log.info(
+        "behaviours: %s",
+        ", ".join(active_behaviours(params, robot)) or "none (the thesis' laws alone)",
     )
     outputs = {
         name: node.publisher(name) for name in ("mix_mode", "mix_status", "head_command", "cmd_vel")

@@ -16,8 +16,8 @@ from services.ibvs.law import PARAMS_FILE as IBVS_FILE
 from services.ibvs.law import IbvsParams
 from services.laser_processing.processing import PARAMS_FILE as LASER_FILE
 from services.laser_processing.processing import LaserParams
-from services.mixer.criteria import PARAMS_FILE as MIXER_FILE
-from services.mixer.criteria import MixerParams
+from services.mixer.model import PARAMS_FILE as MIXER_FILE
+from services.mixer.model import MixerParams
 from services.ros2_gateway.gateway import PARAMS_FILE as GATEWAY_FILE
 from services.ros2_gateway.gateway import GatewayParams
 from services.spiral.law import PARAMS_FILE as SPIRAL_FILE

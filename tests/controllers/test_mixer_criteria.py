@@ -9,16 +9,9 @@ import numpy as np
 import pytest
 
 from common import params
-from services.mixer.criteria import (
-    PARAMS_FILE,
-    Goal,
-    MixerInputs,
-    MixerParams,
-    MixerState,
-    next_state,
-    predicted_center,
-    step,
-)
+from services.mixer.compose import step
+from services.mixer.criteria import next_state, predicted_center
+from services.mixer.model import PARAMS_FILE, Goal, MixerInputs, MixerParams, MixerState
 
 FIXED = params.load(MixerParams, PARAMS_FILE, {"criterion": "fixed"}, profile="thesis")
 PREDICTION = params.load(MixerParams, PARAMS_FILE, {"criterion": "prediction"}, profile="thesis")

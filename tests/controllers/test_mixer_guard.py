@@ -9,8 +9,9 @@ import pytest
 
 from common import params
 from common.params import ParamError
-from services.mixer.criteria import PARAMS_FILE, MixerParams, MixerState, step
+from services.mixer.compose import step
 from services.mixer.guard import forward_blocked, stopping_distance_m
+from services.mixer.model import PARAMS_FILE, MixerParams, MixerState
 from tests.controllers.test_mixer_remedies import DEFAULT, GOAL, ROBOT, S_STAR, THESIS, inputs
 
 POST = np.array([[0.32, -0.19]])  # a return ahead on the right

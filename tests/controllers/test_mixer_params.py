@@ -9,7 +9,7 @@ import pytest
 from common import params
 from common.params import ParamError
 from services.mixer.approach import PostureGains, posture_command
-from services.mixer.criteria import PARAMS_FILE, MixerParams
+from services.mixer.model import PARAMS_FILE, MixerParams
 
 
 @pytest.mark.parametrize(

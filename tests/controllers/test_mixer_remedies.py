@@ -25,18 +25,10 @@ from services.mixer.approach import (
     posture_command,
     update_goal,
 )
-from services.mixer.criteria import (
-    MAX_TICK_GAP,
-    PARAMS_FILE,
-    Goal,
-    MixerInputs,
-    MixerParams,
-    MixerState,
-    base_turns_for_head,
-    next_state,
-    step,
-)
+from services.mixer.compose import step, transition
 from services.mixer.guard import forward_blocked, in_corridor, scan_points, way_clear
+from services.mixer.limits import MAX_TICK_GAP, base_turns_for_head
+from services.mixer.model import PARAMS_FILE, Goal, MixerInputs, MixerParams, MixerState
 from services.mixer.tracking import (
     TagEstimate,
     pan_towards,
@@ -190,22 +182,22 @@ def test_stale_features_do_not_move_the_base_nor_end_the_spiral() -> None:
     _, out = step(MixerState(), inputs(0.0, ibvs=(math.nan,) * 3), DEFAULT, GOAL, ROBOT)
     assert (out.v, out.omega) == (0.0, 0.0)
     aligned_but_lost = inputs(0.0, (0.75, math.pi / 2), 1, head=0.0, visible=False)
-    assert next_state(2, aligned_but_lost, (0, 0, 0), DEFAULT, GOAL, ROBOT) == 2
-    assert next_state(2, aligned_but_lost, (0, 0, 0), THESIS, GOAL, ROBOT) == 3
+    assert transition(2, aligned_but_lost, (0, 0, 0), DEFAULT, GOAL, ROBOT) == 2
+    assert transition(2, aligned_but_lost, (0, 0, 0), THESIS, GOAL, ROBOT) == 3
 
 
 def test_an_obstacle_ahead_in_state_3_sends_back_to_the_spiral() -> None:
     ahead = inputs(center=(0.4, 0.1), n=1)
-    assert next_state(3, ahead, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 1
-    assert next_state(3, ahead, (0.3, 0, 0), THESIS, GOAL, ROBOT) == 3
+    assert transition(3, ahead, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 1
+    assert transition(3, ahead, (0.3, 0, 0), THESIS, GOAL, ROBOT) == 3
     beside = inputs(center=(0.75, math.pi / 2), n=1)
-    assert next_state(3, beside, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 3
+    assert transition(3, beside, (0.3, 0, 0), DEFAULT, GOAL, ROBOT) == 3
     closing = inputs(center=(0.5, math.radians(60)), n=1)  # near, to the side, IBVS turns in
-    assert next_state(3, closing, (0.2, 0.2, 0), DEFAULT, GOAL, ROBOT) == 1
+    assert transition(3, closing, (0.2, 0.2, 0), DEFAULT, GOAL, ROBOT) == 1
     passing = inputs(center=(0.58, math.radians(60)), n=1)  # passed at a safe distance
-    assert next_state(3, passing, (0.2, 0.0, 0), DEFAULT, GOAL, ROBOT) == 3
+    assert transition(3, passing, (0.2, 0.0, 0), DEFAULT, GOAL, ROBOT) == 3
     behind = inputs(center=(0.5, math.radians(100)), n=1)  # near, but left behind
-    assert next_state(3, behind, (0.2, -0.25, 0), DEFAULT, GOAL, ROBOT) == 3
+    assert transition(3, behind, (0.2, -0.25, 0), DEFAULT, GOAL, ROBOT) == 3
 
 
 def test_no_obstacle_left_ends_the_spiral_after_clear_exit_s() -> None:
@@ -221,10 +213,10 @@ def test_no_obstacle_left_ends_the_spiral_after_clear_exit_s() -> None:
 def test_prediction_enters_only_when_near() -> None:
     prediction = params.replace(DEFAULT, criterion="prediction")
     far, near = inputs(center=(2.5, 0.0), n=1), inputs(center=(1.2, 0.0), n=1)
-    assert next_state(0, far, (0.3, 0, 0), prediction, GOAL, ROBOT) == 0
-    assert next_state(0, near, (0.3, 0, 0), prediction, GOAL, ROBOT) == 1
+    assert transition(0, far, (0.3, 0, 0), prediction, GOAL, ROBOT) == 0
+    assert transition(0, near, (0.3, 0, 0), prediction, GOAL, ROBOT) == 1
     thesis = params.replace(THESIS, criterion="prediction")
-    assert next_state(0, far, (0.3, 0, 0), thesis, GOAL, ROBOT) == 1
+    assert transition(0, far, (0.3, 0, 0), thesis, GOAL, ROBOT) == 1
 
 
 def wall_points(x: float) -> np.ndarray:
@@ -513,12 +505,12 @@ def test_an_ibvs_state_enters_the_spiral_only_for_an_obstacle_in_the_way_to_the_
     aside = GoalEstimate((-0.5, -2.5, 0.0), home)  # the way to the goal leads off, right
     for mixer in (DEFAULT, prediction):
         for machine in (0, 3):
-            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, behind_it) == 1
-            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, before_it) != 1
-            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, aside) != 1
-            assert next_state(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT) == 1
+            assert transition(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, behind_it) == 1
+            assert transition(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, before_it) != 1
+            assert transition(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT, aside) != 1
+            assert transition(machine, near, (0.3, 0, 0), mixer, GOAL, ROBOT) == 1
     thesis = params.replace(THESIS, criterion="prediction")
-    assert next_state(0, near, (0.3, 0, 0), thesis, GOAL, ROBOT, before_it) == 1
+    assert transition(0, near, (0.3, 0, 0), thesis, GOAL, ROBOT, before_it) == 1
 
 
 def test_table_legs_either_side_of_the_way_keep_it_blocked() -> None:
@@ -528,7 +520,7 @@ def test_table_legs_either_side_of_the_way_keep_it_blocked() -> None:
     near = inputs(center=(1.2, -0.66), n=1, points=legs)
     goal = GoalEstimate((3.5, 0.0, 0.0), Odometry(0.0, 0.0))
     prediction = params.replace(DEFAULT, criterion="prediction")
-    assert next_state(0, near, (0.3, 0, 0), prediction, GOAL, ROBOT, goal) == 1
+    assert transition(0, near, (0.3, 0, 0), prediction, GOAL, ROBOT, goal) == 1
     assert way_clear(legs, (3.5, 0.0), 0.5)  # what a footprint-wide way would say
 
 
@@ -536,10 +528,10 @@ def test_turning_in_place_enters_no_spiral() -> None:
     prediction = params.replace(DEFAULT, criterion="prediction")
     ahead = inputs(center=(0.5, 0.0), n=1, points=post_points(0.6, 0.0))
     for mixer in (DEFAULT, prediction):
-        assert next_state(0, ahead, (0.0, 0.4, 0), mixer, GOAL, ROBOT) == 0
-        assert next_state(0, ahead, (0.2, 0.4, 0), mixer, GOAL, ROBOT) == 1
+        assert transition(0, ahead, (0.0, 0.4, 0), mixer, GOAL, ROBOT) == 0
+        assert transition(0, ahead, (0.2, 0.4, 0), mixer, GOAL, ROBOT) == 1
     thesis = params.replace(THESIS, criterion="prediction")
-    assert next_state(0, ahead, (0.0, 0.4, 0), thesis, GOAL, ROBOT) == 0  # d(t_s) = d: literal
+    assert transition(0, ahead, (0.0, 0.4, 0), thesis, GOAL, ROBOT) == 0  # d(t_s) = d: literal
     searching = inputs(center=(0.5, 0.0), n=1, ibvs=(math.nan,) * 3, points=post_points(0.6, 0.0))
     _, out = step(MixerState(last_seen_s=-20.0), searching, DEFAULT, GOAL, ROBOT)
     assert out.searching and out.state == 0

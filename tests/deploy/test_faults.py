@@ -30,8 +30,8 @@ from deploy.faults import (
 )
 from deploy.record import Record
 from deploy.services import SERVICE_MODULES
-from services.mixer.criteria import PARAMS_FILE as MIXER_PARAMS
-from services.mixer.criteria import MixerParams
+from services.mixer.model import PARAMS_FILE as MIXER_PARAMS
+from services.mixer.model import MixerParams
 
 # sim s: on a loaded CI machine a stage's check runs late, and the truth reaches the recorder
 # late, so the fault's sim time reads early (the table measures the figures idle)

@@ -6,7 +6,7 @@ import itertools
 
 from common.topics import MODE_IBVS, MODE_SPIRAL
 from deploy.report import CONTROLLER_COLOURS
-from services.mixer.criteria import MixerOutput
+from services.mixer.model import MixerOutput
 
 
 def test_every_controller_the_mixer_names_has_a_colour() -> None:

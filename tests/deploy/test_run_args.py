@@ -19,7 +19,7 @@ from common.node import CLOCK_MODES
 from common.params import PROFILES
 from deploy import cli, demo, run, suite
 from deploy.launch import Processes
-from services.mixer.criteria import CRITERIA
+from services.mixer.model import CRITERIA
 from sim_bridge.scenario import catalogue, resolve
 
 SCENE = "empty"  # the lightest scene: the tag alone

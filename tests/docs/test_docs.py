@@ -339,7 +339,7 @@ def test_every_key_is_in_the_design() -> None:
 
 def test_the_mixer_states_their_labels_and_modes() -> None:
     from common.topics import MIXER_STATES, MODE_IBVS, MODE_SPIRAL
-    from services.mixer.criteria import SPIRAL_STATES
+    from services.mixer.model import SPIRAL_STATES
 
     table = table_with(section(read(DESIGN), "mixer-states"), "state")
     modes = {int(row["state"]): int(row["`mix/mode`"].split()[0]) for row in table}
