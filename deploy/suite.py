@@ -24,6 +24,8 @@ from typing import Any
 from common.node import CLOCK_MODES, configure_logging
 from common.params import PROFILES
 from common.robot import load_robot
+from deploy.cluster import client_for as cluster_client
+from deploy.cluster import run_on_cluster
 from deploy.launch import setting
 from deploy.record import OUTCOMES
 from deploy.run import (
@@ -225,11 +227,13 @@ def run_suite(
     jobs: int = 1,
     rooms: Path | None = None,
     show_progress: bool = False,
+    cluster: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every (scenario, profile, criterion), ``jobs`` at a time, each with its own router,
     port and namespace; ``suite.json`` is rewritten after each run. Every scenario and every
     run's settings are checked before the first starts (ScenarioError or ValueError naming the
-    bad one; nothing is written)."""
+    bad one; nothing is written). With a ``cluster`` (a Dask scheduler's address, or
+    ``local``) the runs go to its workers instead (:mod:`deploy.cluster`)."""
     shortest = shortest_paths(rooms)
     configs = [
         (
@@ -257,27 +261,42 @@ def run_suite(
         for criterion in criteria:
             checked_settings(criterion, overrides, profile)
     out.mkdir(parents=True, exist_ok=True)
-    cancel = threading.Event()
-    for _, config in configs:
-        config.cancel = cancel
     runs: list[dict[str, Any]] = []
     print(header(), flush=True)
     progress = _Progress(len(configs)) if show_progress else None
+
+    def record(scenario: str, metrics: dict[str, Any]) -> None:
+        result = with_efficiency(metrics, scenario, shortest)
+        runs.append(result)
+        if progress is None:
+            print(row(result), flush=True)
+        else:
+            progress.row(row(result), result["outcome"])
+        (out / "suite.json").write_text(
+            json.dumps({"runs": runs, "summary": summary(runs)}, indent=2) + "\n"
+        )
+
+    if cluster is not None:
+        with cluster_client(cluster, jobs) as client:
+            try:
+                if progress is not None:
+                    progress.update()
+                for scenario, metrics in run_on_cluster(client, configs):
+                    record(scenario, metrics)
+            finally:
+                if progress is not None:
+                    progress.close()
+        return runs
+    cancel = threading.Event()
+    for _, config in configs:
+        config.cancel = cancel
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(run_scenario, config): scenario for scenario, config in configs}
         try:
             if progress is not None:
                 progress.update()
             for future in as_completed(futures):
-                result = with_efficiency(future.result(), futures[future], shortest)
-                runs.append(result)
-                if progress is None:
-                    print(row(result), flush=True)
-                else:
-                    progress.row(row(result), result["outcome"])
-                (out / "suite.json").write_text(
-                    json.dumps({"runs": runs, "summary": summary(runs)}, indent=2) + "\n"
-                )
+                record(futures[future], future.result())
         except KeyboardInterrupt:
             cancel.set()  # every run in flight stops its services and writes what it has
             for future in futures:
@@ -320,6 +339,12 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
         help="runs at a time, each its own router and processes (default: one per core, "
         f"{default_jobs()} here)",
     )
+    parser.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="hand the runs to a Dask distributed scheduler (tcp://HOST:8786), or to a local "
+        "cluster of --jobs workers ('local'), instead of this process's own pool",
+    )
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(list(argv))
     configure_logging(args.log_level, "suite")
@@ -338,6 +363,7 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
             args.jobs,
             args.rooms,
             show_progress=True,
+            cluster=args.cluster,
         )
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
@@ -347,7 +373,8 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
     print(summary_table(summary(runs)))
     arrived = sum(r["outcome"] == "arrived" for r in runs)
     print(
-        f"{arrived}/{len(runs)} arrived; wall time {wall_s:.0f} s with --jobs {args.jobs}; "
+        f"{arrived}/{len(runs)} arrived; wall time {wall_s:.0f} s "
+        f"{f'on the cluster {args.cluster}' if args.cluster else f'with --jobs {args.jobs}'}; "
         f"{args.out / 'suite.json'}"
     )
     return 0
