@@ -190,9 +190,13 @@ def test_a_killed_mixer_stops_the_base_comes_back_and_the_robot_arrives(
     assert result.still_after_s is not None, result
     assert result.still_after_s <= bound_s or (new_mixer_s is not None and new_mixer_s <= bound_s)
     # the sim's own account: braking began at the timeout (with the slack: on a loaded
-    # machine the truth reaches the recorder late, so the fault's sim time reads early)
-    assert result.stale_after_s is not None
-    assert result.stale_after_s <= robot.cmd_vel_timeout_s + LOADED_SLACK_S, result
+    # machine the truth reaches the recorder late, so the fault's sim time reads early). On an
+    # idle machine supervisord's new mixer can command zero before the timeout runs out (0.37 s
+    # after the kill, seen): then the sim never finds its command stale, and need not.
+    if new_mixer_s is None or new_mixer_s > robot.cmd_vel_timeout_s + LOADED_SLACK_S:
+        assert result.stale_after_s is not None, result
+    if result.stale_after_s is not None:
+        assert result.stale_after_s <= robot.cmd_vel_timeout_s + LOADED_SLACK_S, result
     assert result.restarted_after_s is not None  # supervisord started it again
     assert result.back_after_s is not None  # and it announced
 
