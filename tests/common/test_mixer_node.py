@@ -171,8 +171,14 @@ def mixer(router, namespace, client) -> Iterator[Callable[[str], Mixer]]:
         session.close()
 
 
-def publish_tick(m: Mixer, stamp_ns: int, topics: tuple[str, ...] = mixer_node.INPUTS) -> None:
-    m.publish("clock", Clock(Time.from_ns(stamp_ns), stamp_ns // PERIOD_NS, PERIOD_NS, True, True))
+def publish_tick(
+    m: Mixer, stamp_ns: int, topics: tuple[str, ...] = mixer_node.INPUTS, clock: bool = True
+) -> None:
+    """The clock at ``stamp_ns`` (unless ``clock`` is false), then the inputs of ``topics``."""
+    if clock:
+        m.publish(
+            "clock", Clock(Time.from_ns(stamp_ns), stamp_ns // PERIOD_NS, PERIOD_NS, True, True)
+        )
     for topic, msg in inputs_at(stamp_ns).items():
         if topic in topics:
             m.publish(topic, msg)
@@ -236,7 +242,9 @@ def test_a_restarted_sim_resets_the_mixer_so_a_dead_stage_is_stale_again(mixer) 
     # the reset would forget them (a running sim sends its joint states again 10 ms later).
     publish_tick(m, new_ns, topics=())
     assert wait_until(lambda: m.node.now_ns == new_ns), "the mixer never saw the new clock"
-    publish_tick(m, new_ns, topics=("joint_states", "ibvs_cmd"))
+    # then the inputs, without the clock again: a clock at the same stamp is a new episode
+    # too, whose reset, if it overtook them, would forget them
+    publish_tick(m, new_ns, topics=("joint_states", "ibvs_cmd"), clock=False)
     assert m.heard.until(status_at(new_ns, lambda _c: True))
     after = [s for s in m.heard.messages["mix_status"] if s.header.stamp.ns == new_ns]
     assert {s.controller for s in after} == {"stale"}
