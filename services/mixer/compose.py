@@ -112,13 +112,16 @@ def transition(
     goal: Goal,
     robot: Robot | None = None,
     goal_pose: GoalEstimate | None = None,
+    on: tuple[str, ...] | None = None,
 ) -> int:
     """The transition of Figs. 14-15 (:func:`services.mixer.criteria.next_state`) with the
     spiral-entry rules and ``fresh_features``' 2→3 that ``params`` select: an IBVS state also
     goes back to the spiral for an obstacle closing in (with a ``robot``); prediction enters
     only near; an entry is refused while IBVS drives no forward motion, or (with a
-    ``goal_pose``) for an obstacle out of the way to the goal."""
-    on = active_behaviours(params, robot)
+    ``goal_pose``) for an obstacle out of the way to the goal. ``on``: the active behaviours,
+    when the caller has them already (a tick computes them once)."""
+    if on is None:
+        on = active_behaviours(params, robot)
 
     def refused() -> bool:
         return ("spiral_entry_forward" in on and stands_still(ibvs_cmd, params)) or (
@@ -214,6 +217,7 @@ def step(
         goal,
         robot,
         goal_pose,
+        on,
     )
     clear_since = None
     if "leave_when_clear" in on:
