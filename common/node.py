@@ -290,6 +290,7 @@ class Node:
         self._publishes: list[str] = []
         self._token: zenoh.LivelinessToken | None = None
         self._busy_since: float | None = None  # when the event being dispatched began
+        self._siblings: list[Node] = []
         self.on("clock", self._on_clock)
 
     @property
@@ -298,6 +299,17 @@ class Node:
 
     def key(self, topic: str) -> str:
         return TOPICS[topic].key(self.namespace)
+
+    def sibling(self, namespace: str) -> Node:
+        """The same service in another namespace (the sim's robots of a ``[[robots]]`` scene):
+        its own keys, handlers and clock, dispatched by this node's :meth:`dispatch` and
+        counted in this node's drops, failures and clamps; its keys are in this node's
+        :meth:`info`, and :meth:`close` closes it."""
+        other = Node(self.name, self.session, namespace, self.clock_mode)
+        other._events = self._events
+        other.drops, other.failures, other.clamped = self.drops, self.failures, self.clamped
+        self._siblings.append(other)
+        return other
 
     # declarations
 
@@ -501,8 +513,10 @@ class Node:
             "host": socket.gethostname(),
             "namespace": self.namespace,
             "clock": self.clock_mode,
-            "subscribes": sorted(TOPICS[t].key(self.namespace) for t in self._handlers),
-            "publishes": sorted(self._publishes),
+            "subscribes": sorted(
+                TOPICS[t].key(n.namespace) for n in (self, *self._siblings) for t in n._handlers
+            ),
+            "publishes": sorted(k for n in (self, *self._siblings) for k in n._publishes),
             "dropped": self.drops.snapshot(),
             "failed": self.failures.snapshot(),
             "clamped": self.clamped.snapshot(),
@@ -579,6 +593,8 @@ class Node:
             heapq.heappush(self._timers, timer)
 
     def close(self) -> None:
+        for sibling in self._siblings:
+            sibling.close()
         if self._token is not None:
             self._token.undeclare()
             self._token = None

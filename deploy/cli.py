@@ -34,6 +34,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "draw a scenario: top.png (top-down) and camera.png (head camera)",
     ),
     "rooms": ("sim_bridge.rooms", "write random solvable rooms as scenario files"),
+    "robots": (
+        "deploy.robots",
+        "a scene of several robots in seeded variations, every robot's outcome tabulated",
+    ),
     "bench": ("deploy.bench", "print the benchmark figures (and write them as JSON)"),
     "up": ("deploy.supervise", "start the router and every service under supervisord"),
     "down": ("deploy.supervise", "stop what `up` started"),

@@ -1,6 +1,7 @@
 """``reactive-nav run``: one scenario end to end. A Zenoh router hosted in this process, every
 service as its own process (or several in one with ``--compose``), progress on the terminal, and at
-the end ``metrics.json``, ``trace.csv`` and ``report.png`` (docs/record.md). Exit status 0 iff
+the end ``metrics.json``, ``trace.csv`` and ``report.png`` (docs/record.md). A scene of several
+robots (``[[robots]]``) runs as :mod:`deploy.robots` says. Exit status 0 iff
 the robot arrived; 2, with nothing started or written, for a bad scenario, namespace or --set.
 
 The criterion is one setting, the mixer's parameter ``criterion``: ``--criterion X`` sets it, as
@@ -261,6 +262,10 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         config.profile,
         run_services(config),
     )
+    if scenario.several:
+        from deploy.robots import run_robots  # it builds on this module
+
+        return run_robots(config, scenario, robot, overrides, criterion)
     config.out.mkdir(parents=True, exist_ok=True)
     connect = config.router or endpoint(config.port or free_port())
     commands = service_commands(config, scenario.source, connect, overrides)
@@ -638,5 +643,10 @@ def main(argv: Sequence[str], command: str = "run") -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
-    print(outcome_line(result, out))
+    if "robots" in result:
+        from deploy.robots import outcome_line as robots_outcome_line
+
+        print(robots_outcome_line(result, out))
+    else:
+        print(outcome_line(result, out))
     return 0 if result["outcome"] == "arrived" else 1

@@ -23,7 +23,9 @@ import logging
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+
+import zenoh
 
 from common.liveliness import Liveliness
 from common.lockstep import holdup
@@ -34,7 +36,7 @@ from common.ros2_wire import ROBOT_TOPICS
 from sim_bridge.params import PARAMS_FILE, SimParams
 from sim_bridge.render import RenderWorker
 from sim_bridge.rooms import check_placement
-from sim_bridge.scenario import load_scenario
+from sim_bridge.scenario import Scenario, load_scenario
 from sim_bridge.sim import Simulation, Tick
 from sim_bridge.truth import STILL_MPS, STILL_RADPS
 
@@ -79,73 +81,88 @@ def publishers_of(infos: dict[str, dict]) -> dict[str, str]:
     return {key: name for name, info in infos.items() for key in info.get("publishes", [])}
 
 
-def build(
-    node: Node, params: SimParams, args: argparse.Namespace
-) -> Callable[[threading.Event], None]:
-    scenario = load_scenario(args.scenario)
-    robot = load_robot()
-    check_placement(scenario, robot)
-    sim = Simulation(
-        scenario, robot, params, depth=params.depth_camera, defer_render=params.render_worker
-    )
-    commands = Commands()
-    # Realtime, the robot's loop never waits on the network (a cut link would freeze it, its
-    # cmd_vel timeout with it): what cannot be sent is dropped. Lockstep loses nothing.
-    drop = not node.lockstep
-    out: dict[str, Callable[[Message], None]] = {
-        name: node.publisher(name, drop_when_congested=drop).put
-        for name in ("clock", "scan", "image", "joint_states", "truth")
-    }
-    if params.depth_camera:
-        out["depth"] = node.publisher("depth", drop_when_congested=drop).put
-    command_watch = CommandWatch(robot.cmd_vel_timeout_s)
-    robot_link = Ros2Robot(node, params, out) if params.ros2 != "off" else None
-    period_ns = round(params.control_period_s * 1e9)
-    worker = (
-        RenderWorker(
-            sim.model,
-            robot,
-            lambda kind, image: out[kind](image),
-            depth=params.depth_camera,
-            slots=params.render_slots,
-            drop_when_busy=not node.lockstep,
-            params=params,
-        )
-        if params.render_worker
-        else None
-    )
+class RobotIO:
+    """One robot's side of the sim node: its publishers, its commands' handlers and stamps,
+    its stale-command log and its render worker. A scene's one robot uses the sim's node; each
+    robot of a ``[[robots]]`` scene a sibling node in ``NS/NAME`` (:meth:`Node.sibling`)."""
 
-    def on_cmd_vel(msg: Twist) -> None:
+    def __init__(
+        self,
+        node: Node,
+        sim: Simulation,
+        index: int,
+        params: SimParams,
+        robot_link: Ros2Robot | None = None,
+    ) -> None:
+        self.node, self.sim, self.index, self.params = node, sim, index, params
+        self.commands = Commands()
+        # Realtime, the robot's loop never waits on the network (a cut link would freeze it,
+        # its cmd_vel timeout with it): what cannot be sent is dropped. Lockstep loses nothing.
+        drop = not node.lockstep
+        self.out: dict[str, Callable[[Message], None]] = {
+            name: node.publisher(name, drop_when_congested=drop).put
+            for name in ("clock", "scan", "image", "joint_states", "truth")
+        }
+        if params.depth_camera:
+            self.out["depth"] = node.publisher("depth", drop_when_congested=drop).put
+        self.watch = CommandWatch(sim.robot.cmd_vel_timeout_s, node.namespace if index else "")
+        self.robot_link = robot_link(node, params, self.out) if robot_link else None
+        self.worker = (
+            RenderWorker(
+                sim.model,
+                sim.robot,
+                lambda kind, image: self.out[kind](image),
+                depth=params.depth_camera,
+                slots=params.render_slots,
+                drop_when_busy=not node.lockstep,
+                params=params,
+                prefix=sim.prefixes[index],
+            )
+            if params.render_worker
+            else None
+        )
+        if self.robot_link is None:
+            node.on("cmd_vel", self.on_cmd_vel)
+            node.on("head_command", self.on_head)
+        else:
+            handlers = {"cmd_vel": self.on_cmd_vel, "head_command": self.on_head}
+            self.robot_link.on_command = lambda name, msg: node.post(lambda: handlers[name](msg))
+
+    def on_cmd_vel(self, msg: Twist) -> None:
+        sim, period_s = self.sim, self.params.control_period_s
         stamp_s = None  # a ROS 2 Twist has no stamp: its age counts from its arrival
-        if robot_link is None:
+        if self.robot_link is None:
             stamp_s = msg.header.stamp.s
-            if stamp_s > sim.time_s + params.control_period_s:
+            if stamp_s > sim.time_s + period_s:
                 raise ValueError(  # dropped and counted: not a command of this episode's
                     f"stamped {stamp_s:.3f} s, ahead of the sim's clock ({sim.time_s:.3f} s)"
                 )
-        clamped = sim.set_cmd_vel(msg.linear.x, msg.angular.z, stamp_s)
+        clamped = sim.set_cmd_vel(msg.linear.x, msg.angular.z, stamp_s, self.index)
         if clamped is not None:
-            node.clamped.clamp(node.key("cmd_vel"), clamped)
-        if robot_link is None:
+            self.node.clamped.clamp(self.node.key("cmd_vel"), clamped)
+        commands = self.commands
+        if self.robot_link is None:
             commands.cmd_vel_ns = msg.header.stamp.ns
         else:  # the mixer sends one a tick, from tick 0
-            commands.cmd_vel_ns = commands.twists * period_ns
+            commands.cmd_vel_ns = commands.twists * round(period_s * 1e9)
             commands.twists += 1
 
-    def on_head(msg: JointTrajectory) -> None:
+    def on_head(self, msg: JointTrajectory) -> None:
+        pan_joint = self.sim.robot.head_pan_joint
         try:
-            target = msg.target_of(robot.head_pan_joint)
+            target = msg.target_of(pan_joint)
         except ValueError:
-            node.drops.drop(
-                node.key("head_command"), ValueError(f"no {robot.head_pan_joint} in joint_names")
+            self.node.drops.drop(
+                self.node.key("head_command"), ValueError(f"no {pan_joint} in joint_names")
             )
             return
-        clamped = sim.set_head_target(target, msg.points[0].time_from_start.s)
+        clamped = self.sim.set_head_target(target, msg.points[0].time_from_start.s, self.index)
         if clamped is not None:
-            node.clamped.clamp(node.key("head_command"), clamped)
-        commands.head_ns = msg.header.stamp.ns
+            self.node.clamped.clamp(self.node.key("head_command"), clamped)
+        self.commands.head_ns = msg.header.stamp.ns
 
-    def publish(tick: Tick) -> None:
+    def publish(self, tick: Tick) -> None:
+        out = self.out
         out["clock"](tick.clock)  # first: the reference of every stage's latency
         if tick.scan is not None:
             out["scan"](tick.scan)
@@ -153,14 +170,78 @@ def build(
             out["image"](tick.image)
         if tick.depth is not None:
             out["depth"](tick.depth)
-        if tick.frame is not None and worker is not None:
-            worker.capture(sim.data, tick.frame)
+        if tick.frame is not None and self.worker is not None:
+            self.worker.capture(self.sim.data, tick.frame)
         out["joint_states"](tick.joint_states)
         out["truth"](tick.truth)
 
+    def missing(self, tick_ns: int) -> list[str]:
+        """The keys of this robot's commands for ``tick_ns`` that have not arrived."""
+        return self.commands.missing(self.node, tick_ns)
+
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+        if self.robot_link is not None:
+            self.robot_link.close()
+
+
+def robot_namespaces(namespace: str, scenario: Scenario) -> list[str]:
+    """Each robot's namespace: the sim's for a scene's one robot, ``NS/NAME`` for each robot
+    of a ``[[robots]]`` scene."""
+    if not scenario.several:
+        return [namespace]
+    return [f"{namespace}/{entry.name}" for entry in scenario.robots]
+
+
+def wait_alive(
+    session: zenoh.Session,
+    namespace: str,
+    names: Sequence[str],
+    timeout_s: float,
+    give_up: Callable[[], bool],
+) -> set[str]:
+    """Wait until every service of ``names`` holds its token; a name ``ROBOT/SERVICE`` is
+    that service in ``NS/ROBOT`` (a ``[[robots]]`` robot's). The missing ones, as named."""
+    by_namespace: dict[str, list[str]] = {}
+    for name in names:
+        robot, _, service = name.rpartition("/")
+        by_namespace.setdefault(f"{namespace}/{robot}" if robot else namespace, []).append(service)
+    missing: set[str] = set()
+    deadline = time.monotonic() + timeout_s
+    for ns, services in by_namespace.items():
+        liveliness = Liveliness(session, ns)
+        gone = liveliness.wait_for(services, max(0.0, deadline - time.monotonic()), give_up)
+        liveliness.close()
+        prefix = ns[len(namespace) + 1 :]
+        missing |= {f"{prefix}/{service}" if prefix else service for service in gone}
+    return missing
+
+
+def build(
+    node: Node, params: SimParams, args: argparse.Namespace
+) -> Callable[[threading.Event], None]:
+    scenario = load_scenario(args.scenario)
+    robot = load_robot()
+    check_placement(scenario, robot)
+    if scenario.several and params.ros2 != "off":
+        raise ValueError(
+            f"{args.scenario}: sim.ros2={params.ros2} is for a scene of one robot, not of "
+            f"{len(scenario.robots)} ([[robots]])"
+        )
+    sim = Simulation(
+        scenario, robot, params, depth=params.depth_camera, defer_render=params.render_worker
+    )
+    namespaces = robot_namespaces(node.namespace, scenario)
+    nodes = [node] if not scenario.several else [node.sibling(ns) for ns in namespaces]
+    link = Ros2Robot if params.ros2 != "off" else None
+    robots = [RobotIO(n, sim, i, params, link) for i, n in enumerate(nodes)]
+
     def stalled(waiting: list[str], publishers: dict[str, str]) -> str:
         """Why lockstep stalled, naming the stage that holds the ticks up."""
-        infos = query_infos(node.session, node.namespace, INFO_TIMEOUT_S)
+        infos: dict[str, dict] = {}
+        for ns in namespaces:
+            infos |= query_infos(node.session, ns, INFO_TIMEOUT_S)
         stage, why = holdup(waiting, publishers, infos, params.lockstep_deadline_s)
         return (
             f"lockstep stalled: {MISSES_IN_A_ROW_LIMIT} deadlines of "
@@ -168,62 +249,61 @@ def build(
             f"{stage or 'no stage'}: {why}"
         )
 
+    def arrived_for(tick_ns: int) -> Callable[[], bool]:
+        waits = [r.commands.arrived_for(tick_ns) for r in robots]
+        return lambda: all(w() for w in waits)
+
     def loop(stop: threading.Event) -> None:
         node.announce()
-        liveliness = Liveliness(node.session, node.namespace)
-        missing = liveliness.wait_for(
-            args.await_services, params.await_timeout_s, give_up=stop.is_set
+        missing = wait_alive(
+            node.session, node.namespace, args.await_services, params.await_timeout_s, stop.is_set
         )
-        liveliness.close()
         if missing and not stop.is_set():
+            for r in robots:
+                r.close()
             sim.close()
-            if worker is not None:
-                worker.close()
             raise RuntimeError(
                 f"not alive after {params.await_timeout_s:.0f} s: {', '.join(sorted(missing))}"
             )
         # Who publishes what, while every stage still answers: a frozen one cannot later.
-        publishers = (
-            publishers_of(query_infos(node.session, node.namespace, INFO_TIMEOUT_S))
-            if node.lockstep
-            else {}
-        )
+        publishers: dict[str, str] = {}
+        if node.lockstep:
+            for ns in namespaces:
+                publishers |= publishers_of(query_infos(node.session, ns, INFO_TIMEOUT_S))
         log.info("clock starts (%s) with %s", node.clock_mode, scenario.name)
-        tick = sim.sample()
+        ticks = sim.sample_all()
         next_wall = time.monotonic()
         misses_in_a_row = 0
         try:
             while not stop.is_set():
-                publish(tick)
+                for r, tick in zip(robots, ticks, strict=True):
+                    r.publish(tick)
                 if node.lockstep:
+                    tick_ns = ticks[0].clock.ns
                     deadline = time.monotonic() + params.lockstep_deadline_s
-                    if node.dispatch(deadline, commands.arrived_for(tick.clock.ns)):
+                    if node.dispatch(deadline, arrived_for(tick_ns)):
                         misses_in_a_row = 0
                     else:
                         sim.record_deadline_miss()
                         misses_in_a_row += 1
                         if misses_in_a_row >= MISSES_IN_A_ROW_LIMIT and not stop.is_set():
-                            waiting = commands.missing(node, tick.clock.ns)
+                            waiting = [
+                                k for r in robots for k in r.commands.missing(r.node, tick_ns)
+                            ]
                             raise RuntimeError(stalled(waiting, publishers))
                 else:
                     next_wall += params.control_period_s
                     node.dispatch(next_wall)
                     next_wall = max(next_wall, time.monotonic() - params.control_period_s)
-                tick = sim.step()
-                command_watch.check(sim, tick.truth)
+                sim.advance()
+                ticks = sim.sample_all()
+                for r, tick in zip(robots, ticks, strict=True):
+                    r.watch.check(sim, tick.truth, r.index)
         finally:
-            if worker is not None:
-                worker.close()
-            if robot_link is not None:
-                robot_link.close()
+            for r in robots:
+                r.close()
             sim.close()
 
-    if robot_link is None:
-        node.on("cmd_vel", on_cmd_vel)
-        node.on("head_command", on_head)
-    else:
-        handlers = {"cmd_vel": on_cmd_vel, "head_command": on_head}
-        robot_link.on_command = lambda name, msg: node.post(lambda: handlers[name](msg))
     return loop
 
 
@@ -231,33 +311,36 @@ class CommandWatch:
     """Logs when the base's command goes stale (the base brakes to a stop), when the base then
     stands still (its true velocity under :data:`~sim_bridge.truth.STILL_MPS` and
     ``STILL_RADPS``) and when commands come again, at their sim times: the sim's own account
-    of a stop, which a cut network cannot lose."""
+    of a stop, which a cut network cannot lose. With several robots each line names its
+    robot's namespace (``whose``)."""
 
-    def __init__(self, timeout_s: float) -> None:
+    def __init__(self, timeout_s: float, whose: str = "") -> None:
         self._timeout_s = timeout_s
         self._stale = True
         self._still = True
+        self._whose = f"{whose}: " if whose else ""
 
-    def check(self, sim: Simulation, truth: SimTruth) -> None:
-        stale, stamp_s = sim.cmd_vel_stale()
+    def check(self, sim: Simulation, truth: SimTruth, index: int = 0) -> None:
+        stale, stamp_s = sim.cmd_vel_stale(index)
         v, omega = truth.velocity
         if stale and not self._still and abs(v) < STILL_MPS and abs(omega) < STILL_RADPS:
             self._still = True
-            log.info("base still at t=%.3f s", sim.time_s)
+            log.info("%sbase still at t=%.3f s", self._whose, sim.time_s)
         if stale == self._stale:
             return
         self._stale = stale
         self._still = stale and self._still
         if stale:
             log.warning(
-                "cmd_vel stale at t=%.3f s (the last counts from t=%.3f s; timeout %g s): "
+                "%scmd_vel stale at t=%.3f s (the last counts from t=%.3f s; timeout %g s): "
                 "the base stops",
+                self._whose,
                 sim.time_s,
                 stamp_s,
                 self._timeout_s,
             )
         else:
-            log.info("cmd_vel at t=%.3f s: the base follows it", sim.time_s)
+            log.info("%scmd_vel at t=%.3f s: the base follows it", self._whose, sim.time_s)
 
 
 class Ros2Robot:

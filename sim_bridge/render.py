@@ -51,9 +51,10 @@ class _Job:
 
 
 class RenderWorker:
-    """Renders captured states on its own thread and hands each frame to ``deliver`` in
-    capture order. Call :meth:`close`; :attr:`error` holds what stopped the worker, if
-    anything (the sim checks it at each capture)."""
+    """Renders captured states on its own thread, from the camera of the robot whose names
+    start with ``prefix``, and hands each frame to ``deliver`` in capture order. Call
+    :meth:`close`; :attr:`error` holds what stopped the worker, if anything (the sim checks it
+    at each capture)."""
 
     def __init__(
         self,
@@ -65,8 +66,10 @@ class RenderWorker:
         slots: int,
         drop_when_busy: bool,
         params: SimParams | None = None,
+        prefix: str = "",
     ) -> None:
         self._model = model
+        self._prefix = prefix
         self._robot = robot
         self._deliver = deliver
         self._depth = depth
@@ -114,8 +117,10 @@ class RenderWorker:
     def _run(self) -> None:
         camera = depth_camera = None
         try:
-            camera = Camera(self._model, self._robot, self._params)
-            depth_camera = DepthCamera(self._model, self._robot) if self._depth else None
+            camera = Camera(self._model, self._robot, self._params, self._prefix)
+            depth_camera = (
+                DepthCamera(self._model, self._robot, self._prefix) if self._depth else None
+            )
         except BaseException as exc:  # no EGL, say: said at the next capture
             self.error = exc
         finally:

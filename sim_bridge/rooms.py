@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from common import params
+from common.goal import Target
 from common.params import (
     Degrees,
     NonNegative,
@@ -268,22 +269,50 @@ def _named(i: int, obstacle: Obstacle) -> str:
 
 
 def placement_problems(scenario: Scenario, robot: Robot) -> list[str]:
-    """What overlaps what, each named: an obstacle on the robot's start footprint or on the
-    goal pose's (parts that reach below the robot's top only: a high shelf is no obstacle), or
-    through the tag plate. Any scenario, hand-written or generated."""
+    """What overlaps what, each named: an obstacle on a robot's start footprint or on its goal
+    pose's (parts that reach below the robot's top only: a high shelf is no obstacle), or
+    through a tag plate; and, with several robots, two robots' start footprints. Any scenario,
+    hand-written or generated."""
     r = robot.footprint_radius_m
-    t = scenario.target
-    yaw = t.yaw_rad
-    half = t.size / 2
+    problems = []
+    for entry in scenario.robots:
+        start, goal = (
+            ("the robot's", "the goal pose's")
+            if not entry.name
+            else (
+                f"robot {entry.name!r}'s",
+                f"robot {entry.name!r}'s goal pose's",
+            )
+        )
+        goal_x, goal_y, _ = entry.target.goal_base_pose(robot)
+        places = (
+            (f"{start} start footprint", entry.start.pose[:2]),
+            (f"{goal} footprint", (goal_x, goal_y)),
+        )
+        problems += _overlaps(scenario, entry.target, places, robot)
+    starts = [(e.name, e.start.pose[:2]) for e in scenario.robots]
+    for i, (name, (x, y)) in enumerate(starts):
+        for other, (ox, oy) in starts[:i]:
+            if math.hypot(x - ox, y - oy) < 2 * r:
+                problems.append(f"robots {other!r} and {name!r} overlap at their starts")
+    return problems
+
+
+def _overlaps(
+    scenario: Scenario,
+    target: Target,
+    places: Sequence[tuple[str, Sequence[float]]],
+    robot: Robot,
+) -> list[str]:
+    """The obstacles on one robot's ``places`` (name, (x, y)) or through its tag's plate."""
+    r = robot.footprint_radius_m
+    yaw = target.yaw_rad
+    half = target.size / 2
     face = (
-        (t.position[0] - half * math.sin(yaw), t.position[1] + half * math.cos(yaw)),
-        (t.position[0] + half * math.sin(yaw), t.position[1] - half * math.cos(yaw)),
+        (target.position[0] - half * math.sin(yaw), target.position[1] + half * math.cos(yaw)),
+        (target.position[0] + half * math.sin(yaw), target.position[1] - half * math.cos(yaw)),
     )
-    tag_z = (t.position[2] - half, t.position[2] + half)
-    places = (
-        ("the robot's start footprint", start_xy(scenario)),
-        ("the goal pose's footprint", goal_xy(scenario, robot)),
-    )
+    tag_z = (target.position[2] - half, target.position[2] + half)
     problems = []
     for i, obstacle in enumerate(scenario.obstacles):
         parts = footprints(obstacle)
@@ -295,7 +324,7 @@ def placement_problems(scenario: Scenario, robot: Robot) -> list[str]:
                 )
         level = [fp for fp in parts if fp.bottom < tag_z[1] and fp.top > tag_z[0]]
         if any(segment_interval(fp, *face) is not None for fp in level):
-            problems.append(f"{_named(i, obstacle)} overlaps the tag (id {t.id})")
+            problems.append(f"{_named(i, obstacle)} overlaps the tag (id {target.id})")
     return problems
 
 
@@ -914,7 +943,11 @@ def room_toml(data: dict[str, Any]) -> str:
         lines += ["", f"[{key}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
     for key, items in arrays.items():
         for item in items:
-            lines += ["", f"[[{key}]]", *(f"{k} = {_toml_value(v)}" for k, v in item.items())]
+            subtables = {k: v for k, v in item.items() if isinstance(v, dict)}
+            lines += ["", f"[[{key}]]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in item.items() if k not in subtables]
+            for sub, table in subtables.items():  # [[robots]]' [robots.target]
+                lines += [f"[{key}.{sub}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
     return "\n".join(lines) + "\n"
 
 

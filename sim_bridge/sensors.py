@@ -21,12 +21,16 @@ class Laser:
     with no return within ``laser_range_max_m`` is ``+inf`` and one nearer than
     ``laser_range_min_m`` is ``-inf``. Realism (off by default): Gaussian noise on every
     return, dropped beams, and a mount turned by ``laser_yaw_error_deg`` (the beams cast from
-    the turned laser, reported at their nominal angles)."""
+    the turned laser, reported at their nominal angles). With several robots (``prefix``: the
+    robot's in the model) it sees the other robots' footprints, not its own body's."""
 
-    def __init__(self, model: mujoco.MjModel, robot: Robot, params: SimParams) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, robot: Robot, params: SimParams, prefix: str = ""
+    ) -> None:
         self._model = model
         self._robot = robot
-        self._site = model.site(robot_mjcf.LASER_SITE).id
+        self._site = model.site(prefix + robot_mjcf.LASER_SITE).id
+        self._own_body = model.body(prefix + robot_mjcf.BASE_BODY).id
         angles = (
             robot.laser_angle_min_rad
             + robot.laser_angle_increment_rad * np.arange(robot.laser_beams)
@@ -34,7 +38,7 @@ class Laser:
         )
         self._local = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
         self._groups = np.zeros(mujoco.mjNGROUP, np.uint8)
-        self._groups[world.OBSTACLE_GROUP] = 1
+        self._groups[[world.OBSTACLE_GROUP, world.ROBOT_SHELL_GROUP]] = 1
         self._geom = np.zeros(robot.laser_beams, np.int32)
         self._dist = np.zeros(robot.laser_beams)
         self._noise_std = params.laser_noise_std_m
@@ -54,7 +58,7 @@ class Laser:
             directions.ravel(),
             self._groups,
             1,
-            -1,
+            self._own_body,
             self._geom,
             self._dist,
             None,
@@ -95,27 +99,34 @@ class Laser:
 class Camera:
     """The head camera: ``mujoco.Renderer`` offscreen (``MUJOCO_GL=egl``), no shadows, no
     reflections, no multisampling; ``rgb8``, row 0 at the top. Realism (off by default):
-    motion blur while the camera turns, then pixel noise drawn for the frame's stamp. Call
-    :meth:`close`."""
+    motion blur while the camera turns, then pixel noise drawn for the frame's stamp. The
+    camera of the robot whose names start with ``prefix``; it sees the other robots'
+    footprints (its own, around the camera, is culled). Call :meth:`close`."""
 
     def __init__(
-        self, model: mujoco.MjModel, robot: Robot, params: SimParams | None = None
+        self,
+        model: mujoco.MjModel,
+        robot: Robot,
+        params: SimParams | None = None,
+        prefix: str = "",
     ) -> None:
         self._renderer = mujoco.Renderer(model, robot.camera_height_px, robot.camera_width_px)
         flags = self._renderer.scene.flags
         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
             flags[flag] = 0
-        self._camera = model.camera(robot_mjcf.CAMERA).id
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[world.ROBOT_SHELL_GROUP] = 1
+        self._camera = model.camera(prefix + robot_mjcf.CAMERA).id
         self._f_px = robot.camera_f_px
         self._params = params
         # the camera's yaw rate: the base's (its free joint's angular z, in the level body's
         # frame) plus the pan's
-        root = model.joint(robot_mjcf.ROOT_JOINT).dofadr[0]
-        self._yaw_dofs = [root + 5, model.joint(robot.head_pan_joint).dofadr[0]]
+        root = model.joint(prefix + robot_mjcf.ROOT_JOINT).dofadr[0]
+        self._yaw_dofs = [root + 5, model.joint(prefix + robot.head_pan_joint).dofadr[0]]
 
     def pixels(self, data: mujoco.MjData, stamp_ns: int) -> np.ndarray:
         """The (H, W, 3) uint8 frame of the state ``data`` (the sample stamped ``stamp_ns``)."""
-        self._renderer.update_scene(data, self._camera)
+        self._renderer.update_scene(data, self._camera, self._option)
         pixels = self._renderer.render()
         p = self._params
         if p is None:
@@ -144,15 +155,17 @@ class DepthCamera:
     ``depth_registered``): the same camera, pose and intrinsics, rendered in MuJoCo's depth mode
     as z-depth (m, along the optical axis, REP 118), ``32FC1``, NaN outside the sensor's range
     of use (``robot.toml``). It sees the obstacles and the floor, not the tag plate, which
-    floats at camera height with no stand and which the laser skips too. Call :meth:`close`."""
+    floats at camera height with no stand and which the laser skips too; and, with several
+    robots, the others' footprints. Call :meth:`close`."""
 
-    def __init__(self, model: mujoco.MjModel, robot: Robot) -> None:
+    def __init__(self, model: mujoco.MjModel, robot: Robot, prefix: str = "") -> None:
         self._renderer = mujoco.Renderer(model, robot.camera_height_px, robot.camera_width_px)
         self._renderer.enable_depth_rendering()
         self._option = mujoco.MjvOption()
         self._option.geomgroup[:] = 0
-        self._option.geomgroup[[world.OBSTACLE_GROUP, world.FLOOR_GROUP]] = 1
-        self._camera = model.camera(robot_mjcf.CAMERA).id
+        groups = [world.OBSTACLE_GROUP, world.FLOOR_GROUP, world.ROBOT_SHELL_GROUP]
+        self._option.geomgroup[groups] = 1
+        self._camera = model.camera(prefix + robot_mjcf.CAMERA).id
         self._range = (robot.depth_range_min_m, robot.depth_range_max_m)
 
     def depth_m(self, data: mujoco.MjData) -> np.ndarray:
@@ -173,10 +186,15 @@ class DepthCamera:
 class Joints:
     """Every joint of the robot by name: the head's pan and tilt, both wheels; position (rad),
     velocity (rad/s) and actuator effort (N·m). The wheels' as their encoders report them: with
-    realism's ``wheel_slip``, (1 + slip) times what they rolled."""
+    realism's ``wheel_slip``, (1 + slip) times what they rolled. Named as the robot names
+    them, whatever ``prefix`` its joints have in the model."""
 
     def __init__(
-        self, model: mujoco.MjModel, robot: Robot, params: SimParams | None = None
+        self,
+        model: mujoco.MjModel,
+        robot: Robot,
+        params: SimParams | None = None,
+        prefix: str = "",
     ) -> None:
         self.names = [
             robot.head_pan_joint,
@@ -184,7 +202,7 @@ class Joints:
             robot.wheel_left_joint,
             robot.wheel_right_joint,
         ]
-        joints = [model.joint(n) for n in self.names]
+        joints = [model.joint(prefix + n) for n in self.names]
         self._qpos = np.array([j.qposadr[0] for j in joints])
         self._dof = np.array([j.dofadr[0] for j in joints])
         wheels = params.wheel_slip if params is not None else [0.0, 0.0]

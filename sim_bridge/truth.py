@@ -20,28 +20,32 @@ STILL_MPS, STILL_RADPS = 0.02, 0.05  # the base stands still below these (|v|, |
 class Truth:
     """Reads the truth of one model.
 
-    Collision: any contact between a robot geom and a geom other than the floor. Clearance: the
-    distance (m) from the footprint body (the full-height cylinder) to the nearest obstacle
-    surface, by ``mujoco.mj_geomDistance``; 0 while they touch, ``inf`` beyond
-    ``clearance_max_m``."""
+    Collision: any contact between a robot geom and a geom other than the floor (another
+    robot's footprint too). Clearance: the distance (m) from the footprint body (the
+    full-height cylinder) to the nearest obstacle surface or other robot's footprint, by
+    ``mujoco.mj_geomDistance``; 0 while they touch, ``inf`` beyond ``clearance_max_m``. Of
+    the robot whose names in the model start with ``prefix``."""
 
-    def __init__(self, model: mujoco.MjModel, robot: Robot, params: SimParams) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, robot: Robot, params: SimParams, prefix: str = ""
+    ) -> None:
         self._model = model
-        base = model.body(robot_mjcf.BASE_BODY).id
+        base = model.body(prefix + robot_mjcf.BASE_BODY).id
         self._base = base
-        root = model.joint(robot_mjcf.ROOT_JOINT)
+        root = model.joint(prefix + robot_mjcf.ROOT_JOINT)
         self._root_qvel = root.dofadr[0]
-        self._pan_qpos = model.joint(robot.head_pan_joint).qposadr[0]
-        self._camera = model.camera(robot_mjcf.CAMERA).id
-        self._footprint = model.geom(robot_mjcf.FOOTPRINT_GEOM).id
+        self._pan_qpos = model.joint(prefix + robot.head_pan_joint).qposadr[0]
+        self._camera = model.camera(prefix + robot_mjcf.CAMERA).id
+        self._footprint = model.geom(prefix + robot_mjcf.FOOTPRINT_GEOM).id
         self._floor = model.geom(world.FLOOR_GEOM).id
         self._robot_geom = model.body_rootid[model.geom_bodyid] == base
-        self._obstacles = np.flatnonzero(model.geom_group == world.OBSTACLE_GROUP)
+        others = (model.geom_group == world.ROBOT_SHELL_GROUP) & ~self._robot_geom
+        self._obstacles = np.flatnonzero((model.geom_group == world.OBSTACLE_GROUP) | others)
         self._distmax = params.clearance_max_m
 
     @property
     def obstacle_geoms(self) -> np.ndarray:
-        """The ids of the geoms the laser and the clearance see."""
+        """The ids of the geoms the laser and the clearance see (the other robots' too)."""
         return self._obstacles
 
     def pose(self, data: mujoco.MjData) -> tuple[float, float, float]:

@@ -8,7 +8,14 @@ the piece's ``size`` box before its yaw) and the tag: a thin plate whose printed
 
 Geom groups: obstacles :data:`OBSTACLE_GROUP` (the laser sees them), floor :data:`FLOOR_GROUP`
 and tag :data:`TAG_GROUP` (the laser does not: the tag floats at camera height with no stand),
-robot ``robot.ROBOT_GROUP``. Lights cast no shadows and the offscreen buffer has no
+robot ``robot.ROBOT_GROUP``.
+
+Several robots (a ``[[robots]]`` scene): each robot's MJCF is attached to the scene
+(``mujoco.MjSpec.attach``) with its names prefixed ``NAME/`` (:func:`robot_prefix`), each tag is
+its own plate (``tag_NAME``), and each robot's footprint cylinder is in
+:data:`ROBOT_SHELL_GROUP`, which the lasers (but for the robot's own) and the cameras see: to
+each robot the others are obstacles that move. The footprints collide with each other as with
+the obstacles. Lights cast no shadows and the offscreen buffer has no
 multisampling: a frame renders in a few milliseconds (docs/performance.md).
 """
 
@@ -22,6 +29,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from common.goal import Target
 from common.robot import Robot
 from services.detector.detection import tag_dictionary
 from sim_bridge import robot as robot_mjcf
@@ -36,6 +44,19 @@ TAG_GEOM = "tag"
 OBSTACLE_PREFIX = "obstacle"
 ROBOT_FILE = "robot.xml"
 TAG_FILE = "tag.png"
+ROBOT_SHELL_GROUP = 4
+"""Several robots: the group of each robot's footprint, which the other robots' sensors see."""
+
+
+def robot_prefix(name: str) -> str:
+    """The prefix of a robot's names in the model: ``NAME/``; none for a scene's one robot."""
+    return f"{name}/" if name else ""
+
+
+def tag_name(name: str) -> str:
+    """The geom, material and texture name of a robot's tag (``tag`` for a scene's one robot)."""
+    return f"{TAG_GEOM}_{name}" if name else TAG_GEOM
+
 
 # Furniture proportions, as fractions of the piece's size (sx, sy, sz), taken from common
 # furniture: a 1.2 x 0.8 x 0.75 m table has a 3.75 cm top on legs of 2.4 cm radius; a 0.9 m
@@ -225,11 +246,10 @@ def tag_texture(tag_id: int, params: SimParams) -> np.ndarray:
     return cv2.copyMakeBorder(marker, *(margin,) * 4, cv2.BORDER_CONSTANT, value=255)
 
 
-def tag_xml(scenario: Scenario, params: SimParams) -> str:
-    """The tag plate: a thin box whose +x face carries the texture; that face's centre is at
-    ``target.position`` (the box centre sits half a thickness behind it). Its side is the
-    declared size times ``tag_scale`` (1: printed as declared)."""
-    target = scenario.target
+def tag_xml(target: Target, params: SimParams, name: str = "") -> str:
+    """A tag plate (:func:`tag_name`): a thin box whose +x face carries the texture; that face's
+    centre is at ``target.position`` (the box centre sits half a thickness behind it). Its side
+    is the declared size times ``tag_scale`` (1: printed as declared)."""
     cells, plate_cells = tag_cells(params)
     half_side = target.size * params.tag_scale * plate_cells / cells / 2  # realism: as printed
     t = params.tag_thickness_m / 2
@@ -237,16 +257,19 @@ def tag_xml(scenario: Scenario, params: SimParams) -> str:
     x, y, z = target.position
     centre = _n(x - t * math.cos(yaw), y - t * math.sin(yaw), z)
     return (
-        f'<geom name="{TAG_GEOM}" type="box" group="{TAG_GROUP}" contype="0" conaffinity="0" '
-        f'size="{_n(t, half_side, half_side)}" pos="{centre}" quat="{_quat(yaw)}" '
-        f'material="tag"/>'
+        f'<geom name="{tag_name(name)}" type="box" group="{TAG_GROUP}" contype="0" '
+        f'conaffinity="0" size="{_n(t, half_side, half_side)}" pos="{centre}" '
+        f'quat="{_quat(yaw)}" material="{tag_name(name)}"/>'
     )
 
 
 def scene_reach_m(scenario: Scenario) -> float:
-    """How far from the world's origin anything of the scene lies (m): the robot's start, the
-    tag and every obstacle's primitives."""
-    reach = max(math.hypot(*scenario.robot.pose[:2]), math.hypot(*scenario.target.position[:2]))
+    """How far from the world's origin anything of the scene lies (m): the robots' starts, the
+    tags and every obstacle's primitives."""
+    reach = max(
+        max(math.hypot(*e.start.pose[:2]), math.hypot(*e.target.position[:2]))
+        for e in scenario.robots
+    )
     for obstacle in scenario.obstacles:
         (px, py), _, parts = obstacle_parts(obstacle)
         for part in parts:
@@ -267,16 +290,30 @@ def floor_size(scenario: Scenario, params: SimParams) -> str:
 
 
 def scene_xml(scenario: Scenario, robot: Robot, params: SimParams) -> str:
-    """The scene's MJCF document; it includes :data:`ROBOT_FILE` and :data:`TAG_FILE`."""
+    """The scene's MJCF document. With one robot it includes :data:`ROBOT_FILE` and
+    :data:`TAG_FILE`; with several, it includes each robot's tag texture (``tag_NAME.png``)
+    and :func:`build_model` attaches the robots."""
     obstacles = [g for i, o in enumerate(scenario.obstacles) for g in obstacle_xml(i, o)]
     materials = "\n    ".join(
         f'<material name="{name}" rgba="{rgba}" specular="0.1"/>'
         for name, rgba in MATERIALS.items()
     )
+    names = [e.name for e in scenario.robots]
+    tags = "\n    ".join(
+        f'<texture name="{tag_name(n)}" type="2d" file="{tag_name(n)}.png"/>\n    '
+        f'<material name="{tag_name(n)}" texture="{tag_name(n)}" specular="0" shininess="0"/>'
+        for n in names
+    )
+    plates = "\n    ".join(tag_xml(e.target, params, e.name) for e in scenario.robots)
     body = "\n    ".join(obstacles)
     body_bit = robot_mjcf.BODY_BIT  # obstacles touch the robot's footprint body only
+    robots = (  # several: attached by build_model, whose compiler settings they keep
+        '<compiler angle="radian" autolimits="true"/>'
+        if scenario.several
+        else f'<include file="{ROBOT_FILE}"/>'
+    )
     return f"""<mujoco model="{scenario.name}">
-  <include file="{ROBOT_FILE}"/>
+  {robots}
   <option timestep="{_n(params.physics_timestep_s)}" integrator="implicitfast"/>
   <visual>
     <global offwidth="{robot.camera_width_px}" offheight="{robot.camera_height_px}"/>
@@ -287,8 +324,7 @@ def scene_xml(scenario: Scenario, robot: Robot, params: SimParams) -> str:
     <geom group="{OBSTACLE_GROUP}" contype="{body_bit}" conaffinity="{body_bit}"/>
   </default>
   <asset>
-    <texture name="tag" type="2d" file="{TAG_FILE}"/>
-    <material name="tag" texture="tag" specular="0" shininess="0"/>
+    {tags}
     <texture name="floor" type="2d" builtin="checker" width="64" height="64"
              rgb1="0.62 0.62 0.6" rgb2="0.56 0.56 0.54"/>
     <material name="floor" texture="floor" texrepeat="1 1" texuniform="true"/>
@@ -300,25 +336,33 @@ def scene_xml(scenario: Scenario, robot: Robot, params: SimParams) -> str:
           group="{FLOOR_GROUP}"
           contype="{robot_mjcf.FLOOR_BIT}" conaffinity="{robot_mjcf.FLOOR_BIT}"/>
     {body}
-    {tag_xml(scenario, params)}
+    {plates}
   </worldbody>
 </mujoco>
 """
 
 
 def scene_assets(scenario: Scenario, robot: Robot, params: SimParams) -> dict[str, bytes]:
-    """The files the scene includes: the robot's MJCF and the tag's texture."""
-    ok, png = cv2.imencode(".png", tag_texture(scenario.target.id, params))
-    if not ok:
-        raise RuntimeError("cv2.imencode failed on the tag's texture")
-    return {
-        ROBOT_FILE: robot_mjcf.robot_xml(robot, params).encode(),
-        TAG_FILE: png.tobytes(),
-    }
+    """The files the scene includes: the robot's MJCF (one robot) and each tag's texture."""
+    assets = {}
+    for entry in scenario.robots:
+        ok, png = cv2.imencode(".png", tag_texture(entry.target.id, params))
+        if not ok:
+            raise RuntimeError("cv2.imencode failed on the tag's texture")
+        assets[f"{tag_name(entry.name)}.png"] = png.tobytes()
+    if not scenario.several:
+        assets[ROBOT_FILE] = robot_mjcf.robot_xml(robot, params).encode()
+    return assets
 
 
 def build_model(scenario: Scenario, robot: Robot, params: SimParams) -> mujoco.MjModel:
-    """The compiled MuJoCo model of the scenario's world with the robot at the origin."""
-    return mujoco.MjModel.from_xml_string(
-        scene_xml(scenario, robot, params), assets=scene_assets(scenario, robot, params)
-    )
+    """The compiled MuJoCo model of the scenario's world with each robot at the origin."""
+    xml, assets = scene_xml(scenario, robot, params), scene_assets(scenario, robot, params)
+    if not scenario.several:
+        return mujoco.MjModel.from_xml_string(xml, assets=assets)
+    spec = mujoco.MjSpec.from_string(xml, assets=assets)
+    for entry in scenario.robots:
+        child = mujoco.MjSpec.from_string(robot_mjcf.robot_xml(robot, params))
+        child.geom(robot_mjcf.FOOTPRINT_GEOM).group = ROBOT_SHELL_GROUP
+        spec.attach(child, prefix=robot_prefix(entry.name), frame=spec.worldbody.add_frame())
+    return spec.compile()
