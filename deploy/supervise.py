@@ -586,7 +586,13 @@ def main_up(argv: Sequence[str], command: str) -> int:
     run_dir = RunDir(args.run_dir.resolve())
     try:
         scenario_file = resolve(args.scenario).resolve()
-        check_placement(load_scenario(scenario_file), load_robot())
+        scenario = load_scenario(scenario_file)
+        check_placement(scenario, load_robot())
+        if scenario.several:
+            raise ValueError(
+                f"{scenario_file}: a scene of several robots ([[robots]]) runs under "
+                "`reactive-nav run`, not `up`, whose deployment is one robot's"
+            )
         deployment = Deployment(
             scenario_file,
             check_namespace(args.namespace),

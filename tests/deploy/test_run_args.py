@@ -110,6 +110,15 @@ def test_run_and_suite_refuse_an_overlapping_scene_before_anything_starts(
     assert not (tmp_path / "run").exists() and not (tmp_path / "suite").exists()
 
 
+def test_up_refuses_a_scene_of_several_robots(
+    no_start: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["up", "--scenario", "swap_doorway", "--run-dir", str(tmp_path / "up")]
+    assert cli.main(argv) == 2
+    assert "several robots" in capsys.readouterr().err
+    assert not (tmp_path / "up").exists()
+
+
 # --- item 3: one source of truth for the criterion ---------------------------------------------
 
 
