@@ -396,11 +396,11 @@ def table(results: list[dict[str, Any]]) -> str:
             + f" | {clearance if clearance is not None else '-'} | {collisions} |"
         )
     arrived = sum(r["outcome"] == "arrived" for r in results)
-    clean = sum(
-        r["outcome"] == "arrived" and not any(x["collisions"] for x in r["robots"].values())
-        for r in results
+    collided = sum(any(x["collisions"] for x in r["robots"].values()) for r in results)
+    rows.append(
+        f"\nevery robot arrived: {arrived}/{len(results)}; "
+        f"variations with a collision: {collided}/{len(results)}"
     )
-    rows.append(f"\nevery robot arrived: {arrived}/{len(results)}; with 0 collisions: {clean}")
     return "\n".join(rows)
 
 

@@ -13,7 +13,7 @@ A tick, in order:
    arrival or a lost target stops the robot here;
 2. the goal pose's estimate (``pose_approach``);
 3. the transition of Figs. 14-15, with the spiral-entry rules hooked in (``spiral_entry_*``),
-   then the leave rules (``leave_when_clear``, ``leave_towards_goal``);
+   then the leave rules (``leave_when_clear``, ``leave_the_turn``, ``leave_towards_goal``);
 4. the state's controller's command (the head's stop passed to the base with
    ``head_limit_to_base``; the head's target integrated on its own command with
    ``head_integrates_command``), replaced by the pose approach's while its leg runs, and the
@@ -42,7 +42,7 @@ from services.mixer.criteria import (
 from services.mixer.entry import near_enough, obstacle_closing, out_of_the_way, stands_still
 from services.mixer.fresh_features import fresh_ibvs_command
 from services.mixer.guard import guarded
-from services.mixer.leave import leave_towards_goal, leave_when_clear
+from services.mixer.leave import leave_the_turn, leave_towards_goal, leave_when_clear
 from services.mixer.limits import base_turns_for_head, head_origin, limited
 from services.mixer.model import (
     NO_CENTRE,
@@ -81,6 +81,7 @@ BEHAVIOURS = (  # in the order a tick applies them
     Behaviour("spiral_entry_way", "entry", lambda p: p.spiral_only_before_goal),
     Behaviour("spiral_entry_forward", "entry", lambda p: p.spiral_needs_forward, False),
     Behaviour("leave_when_clear", "leave", lambda p: p.clear_exit_s > 0, False),
+    Behaviour("leave_the_turn", "leave", lambda p: p.on_circle_after_s > 0, False),
     Behaviour(
         "leave_towards_goal",
         "leave",
@@ -219,9 +220,11 @@ def step(
         goal_pose,
         on,
     )
-    clear_since = None
+    clear_since = turn_since = None
     if "leave_when_clear" in on:
         machine, clear_since = leave_when_clear(machine, state, inputs, params)
+    if "leave_the_turn" in on:
+        machine, turn_since = leave_the_turn(machine, state, inputs, params)
     leaving = (
         machine == 2
         and "leave_towards_goal" in on
@@ -237,6 +240,7 @@ def step(
         new,
         state=machine,
         clear_since_s=clear_since,
+        turn_since_s=turn_since,
         pinned_since_s=pinned_since,
         goal_pose=goal_pose,
         approaching=approaching,

@@ -3,6 +3,8 @@ IBVS one, beyond the thesis' 2→3 (the head lined up with the base, the tag in 
 I/O; each is off at its thesis value.
 
 - ``clear_exit_s``: no obstacle seen for this long: back to IBVS (:func:`leave_when_clear`).
+- ``on_circle_after_s``: the turn to α* (state 1) held this long counts as on the circle
+  (:func:`leave_the_turn`), where the leave rules of state 2 apply.
 - ``leave_aligned_deg``, ``leave_lookahead_m``, ``leave_near_m``: on the circle, leave for the
   goal pose when the base heads at it through a clear corridor, or passes near it
   (:func:`leave_towards_goal`); the pose approach then drives there.
@@ -29,6 +31,24 @@ def leave_when_clear(
     since = state.clear_since_s if state.clear_since_s is not None else inputs.t_s
     if inputs.t_s - since >= params.clear_exit_s:
         return 0, None
+    return machine, since
+
+
+def leave_the_turn(
+    machine: int, state: MixerState, inputs: MixerInputs, params: MixerParams
+) -> tuple[int, float | None]:
+    """(state, since when in state 1): state 1 held for ``on_circle_after_s`` goes on to 2.
+    The thesis' 1→2 waits for the centre's bearing |α| to reach |α*|; round an obstacle that
+    moves as the robot does (another robot circling) it settles elsewhere, and the robot
+    circles in state 1 for ever, where no leave rule applies. States 1 and 2 both drive the
+    spiral's command: this changes what may end the circle, not the drive."""
+    if machine != 1:
+        return machine, None
+    since = (
+        state.turn_since_s if state.state == 1 and state.turn_since_s is not None else inputs.t_s
+    )
+    if inputs.t_s - since >= params.on_circle_after_s:
+        return 2, None
     return machine, since
 
 

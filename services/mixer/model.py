@@ -63,6 +63,7 @@ class MixerParams:
     search_turn_radps: Positive
     search_timeout_s: Positive
     clear_exit_s: NonNegative
+    on_circle_after_s: NonNegative
     prediction_max_enter_m: Positive
     ibvs_safety_m: NonNegative
     ibvs_min_distance_m: NonNegative
@@ -173,6 +174,7 @@ class MixerState:
     last_seen_s: float | None = None
     arrive_since_s: float | None = None
     clear_since_s: float | None = None
+    turn_since_s: float | None = None  # in state 1 (the turn to α*) since
     arrived: bool = False
     target_lost: bool = False
     tag: TagEstimate = field(default_factory=TagEstimate)

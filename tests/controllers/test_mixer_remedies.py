@@ -210,6 +210,26 @@ def test_no_obstacle_left_ends_the_spiral_after_clear_exit_s() -> None:
     assert out.state == 2
 
 
+def test_a_turn_that_never_reaches_alpha_star_counts_as_on_the_circle_after_a_while() -> None:
+    """Round another robot circling too, the centre's bearing settles away from α*: after
+    ``on_circle_after_s`` in state 1 the robot is in state 2 (where the leave rules apply),
+    driving the same spiral command; the thesis stays in 1 for ever."""
+    off_alpha = {"center": (1.0, math.radians(60)), "n": 1}  # |α| 30° from α* = 90°
+    state, out = step(MixerState(state=1), inputs(0.0, **off_alpha), DEFAULT, GOAL, ROBOT)
+    assert out.state == 1 and state.turn_since_s == 0.0
+    before = DEFAULT.on_circle_after_s - 0.01
+    state, out = step(state, inputs(before, **off_alpha), DEFAULT, GOAL, ROBOT)
+    assert out.state == 1 and state.turn_since_s == 0.0
+    spiral_command = (out.v, out.omega)
+    state, out = step(state, inputs(DEFAULT.on_circle_after_s, **off_alpha), DEFAULT, GOAL, ROBOT)
+    assert out.state == 2 and state.turn_since_s is None
+    assert (out.v, out.omega) == spiral_command  # the drive is the spiral's in both
+    thesis = MixerState(state=1)
+    for t in (0.0, 50.0, 100.0):
+        thesis, out = step(thesis, inputs(t, **off_alpha), THESIS, GOAL, ROBOT)
+        assert out.state == 1
+
+
 def test_prediction_enters_only_when_near() -> None:
     prediction = params.replace(DEFAULT, criterion="prediction")
     far, near = inputs(center=(2.5, 0.0), n=1), inputs(center=(1.2, 0.0), n=1)

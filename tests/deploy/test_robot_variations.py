@@ -57,5 +57,5 @@ def test_the_table_counts_the_variations_where_every_robot_arrived() -> None:
     assert [r["outcome"] for r in results] == ["arrived", "timeout"]
     assert results[0]["time_to_goal_s"] == 30.0 and results[1]["robots_arrived"] == 1
     text = table(results)
-    assert "every robot arrived: 1/2; with 0 collisions: 1" in text
+    assert "every robot arrived: 1/2; variations with a collision: 0/2" in text
     assert "| swap_doorway | arrived 30.0 s | timeout |" in text
