@@ -59,6 +59,7 @@ from deploy.run import (
     checked_settings,
     query_counts,
     raise_if_exited,
+    run_scenario,
     with_realism,
 )
 from deploy.run import outcome_of as robot_outcome
@@ -410,12 +411,23 @@ def main(argv: Sequence[str], command: str = "robots") -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--scenario", required=True, metavar="NAME|FILE")
-    parser.add_argument("--variations", type=int, default=10, metavar="N")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--jitter-m", type=float, default=JITTER_M)
-    parser.add_argument("--jitter-deg", type=float, default=JITTER_DEG)
-    parser.add_argument("--out", type=Path, default=Path("out") / "robots")
+    parser.add_argument(
+        "--scenario", required=True, metavar="NAME|FILE", help="a scene of several robots"
+    )
+    parser.add_argument("--variations", type=int, default=10, metavar="N", help="how many runs")
+    parser.add_argument("--seed", type=int, default=1, help="the variations' draws")
+    parser.add_argument(
+        "--jitter-m", type=float, default=JITTER_M, help="each start moved by up to this in x, y"
+    )
+    parser.add_argument(
+        "--jitter-deg", type=float, default=JITTER_DEG, help="each start turned by up to this"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out") / "robots",
+        help="the variations' files, each run's folder, robots.json",
+    )
     add_run_args(parser)
     args = parser.parse_args(list(argv))
     configure_logging(args.log_level, command)
@@ -428,8 +440,6 @@ def main(argv: Sequence[str], command: str = "robots") -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
-    from deploy.run import run_scenario
-
     results = []
     for file in files:
         config = RunConfig(
