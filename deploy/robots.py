@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from common.liveliness import Liveliness
 from common.node import configure_logging
 from common.robot import Robot, load_robot
 from common.topics import liveliness_key
@@ -59,12 +58,13 @@ from deploy.run import (
     checked_settings,
     query_counts,
     raise_if_exited,
+    raise_interrupted,
     run_scenario,
     with_realism,
 )
 from deploy.run import outcome_of as robot_outcome
 from deploy.services import CONTROLLERS
-from sim_bridge.node import robot_namespaces
+from sim_bridge.node import robot_namespaces, wait_alive
 from sim_bridge.rooms import check_placement, room_toml
 from sim_bridge.scenario import RobotEntry, Scenario, ScenarioError, parse_scenario, resolve
 
@@ -188,7 +188,7 @@ def run_robots(
     counts: dict[str, tuple[dict[str, int], dict[str, int]]] = {}  # dropped, failed
     joins = client_config(connect) if config.router else router_config(connect)
     in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_stop) if in_main_thread else None
+    previous = signal.signal(signal.SIGTERM, raise_interrupted) if in_main_thread else None
     with zenoh.open(joins) as session:
         recorders = {n: Recorder(session, ns, on_change=wake.set) for n, ns in namespaces.items()}
         tokens = [
@@ -201,7 +201,7 @@ def run_robots(
                 spec.write_text(json.dumps({"services": flags}, indent=2) + "\n")
                 processes.start(name, [*COMPOSE_ENTRY, "--spec", str(spec)])
             processes.start("sim", sim_command)
-            wait_started(session, namespaces, processes)
+            wait_started(session, config.namespace, list(namespaces), processes)
             watch(recorders, outcomes, processes, timeout_s, wake, config)
             for name, ns in namespaces.items():
                 counts[name] = query_counts(session, ns)
@@ -271,26 +271,18 @@ def scene_metrics(
     }
 
 
-def _raise_stop(_signum: int, _frame: Any) -> None:
-    raise StopRequested()
-
-
-def wait_started(session: zenoh.Session, namespaces: dict[str, str], processes: Processes) -> None:
-    """Every robot's controllers alive; RuntimeError naming what is not."""
-    missing = []
-    deadline = time.monotonic() + START_TIMEOUT_S
-    for name, ns in namespaces.items():
-        liveliness = Liveliness(session, ns)
-        gone = liveliness.wait_for(
-            CONTROLLERS,
-            max(0.0, deadline - time.monotonic()),
-            give_up=lambda: bool(processes.exited()),
-        )
-        liveliness.close()
-        missing += [f"{name}/{service}" for service in sorted(gone)]
-        raise_if_exited(processes)
+def wait_started(
+    session: zenoh.Session, namespace: str, robots: list[str], processes: Processes
+) -> None:
+    """Every robot's controllers alive (as the sim waits for them: :func:`wait_alive`);
+    RuntimeError naming what is not, or the process that exited."""
+    names = [f"{robot}/{service}" for robot in robots for service in CONTROLLERS]
+    missing = wait_alive(
+        session, namespace, names, START_TIMEOUT_S, lambda: bool(processes.exited())
+    )
+    raise_if_exited(processes)
     if missing:
-        raise RuntimeError(f"not alive after start: {', '.join(missing)}")
+        raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
 
 
 def watch(

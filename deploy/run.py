@@ -245,7 +245,8 @@ def outcome_of(snapshot: dict[str, Any], timeout_s: float) -> str | None:
     return None
 
 
-def _raise_interrupted(_signum: int, _frame: Any) -> None:
+def raise_interrupted(_signum: int, _frame: Any) -> None:
+    """SIGTERM's handler: stop as Ctrl-C does (StopRequested)."""
     raise StopRequested()
 
 
@@ -275,7 +276,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     started = time.monotonic()
     outcome, error = "error", None
     in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main_thread else None
+    previous = signal.signal(signal.SIGTERM, raise_interrupted) if in_main_thread else None
     joins = client_config(connect) if config.router else router_config(connect)
     with zenoh.open(joins) as session:
         recorder = Recorder(session, config.namespace, on_change=wake.set)

@@ -144,7 +144,7 @@ class RobotIO:
         if self.robot_link is None:
             commands.cmd_vel_ns = msg.header.stamp.ns
         else:  # the mixer sends one a tick, from tick 0
-            commands.cmd_vel_ns = commands.twists * round(period_s * 1e9)
+            commands.cmd_vel_ns = commands.twists * self.params.control_period_ns
             commands.twists += 1
 
     def on_head(self, msg: JointTrajectory) -> None:

@@ -44,9 +44,7 @@ def leave_the_turn(
     spiral's command: this changes what may end the circle, not the drive."""
     if machine != 1:
         return machine, None
-    since = (
-        state.turn_since_s if state.state == 1 and state.turn_since_s is not None else inputs.t_s
-    )
+    since = state.turn_since_s if state.turn_since_s is not None else inputs.t_s
     if inputs.t_s - since >= params.on_circle_after_s:
         return 2, None
     return machine, since
