@@ -13,6 +13,13 @@ double the bag). A payload no decoder takes is kept on its raw channel only, and
 The log time of a message is the sim time it is of: its header's stamp (the sensor sample's,
 propagated through the stages), a clock's time; a key of no known topic takes the last clock's.
 A recording adds no publisher and no process to the pipeline: it only subscribes.
+
+While recording, each sample's key and payload only go into a spool beside the bag
+(``BAG.spool``, LZ4-framed); the bag is written from it when the recording stops. Converting
+and writing as samples come took ~0.5 s of CPU per sim second, which a 2-core machine takes
+from the pipeline (docs/performance.md); ``--live`` still does that. A recorder killed before
+it wrote its bag leaves its spool, which ``reactive-nav bag convert BAG.spool`` turns into
+the bag.
 """
 
 from __future__ import annotations
@@ -21,16 +28,18 @@ import argparse
 import json
 import logging
 import queue
+import struct
 import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import zenoh
-from rosbags.rosbag2 import Reader, ReaderError, Writer
+from rosbags.rosbag2 import Reader, ReaderError, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
 from common import ros2
@@ -60,6 +69,9 @@ BAG_VERSION = 9  # rosbag2's metadata version of Jazzy and later
 RAW_PREFIX = "/reactive_nav/raw"
 RUN_CHANNEL = "/reactive_nav/run"  # std_msgs/msg/String: the run's settings as JSON (replay's)
 EXACT_ROS2_FORM = (Image,)  # types whose ROS 2 form is every field of ours: no raw channel
+SPOOL_SUFFIX = ".spool"
+SPOOL_MAGIC = b"reactive-nav spool 1\n"
+SPOOL_RECORD = struct.Struct("<HI")  # a sample: its key's length, its payload's; then both
 
 
 class BagWriter:
@@ -140,20 +152,129 @@ class BagWriter:
         )
 
 
+def spool_path(bag: Path) -> Path:
+    """Where the recording of ``bag`` spools its samples: beside the bag's directory."""
+    return bag.with_name(bag.name + SPOOL_SUFFIX)
+
+
+class Spool:
+    """Samples (key, payload) appended in arrival order to an LZ4-framed file, after a header
+    that says the namespace and the run's settings. Appending is thread-safe and costs a copy
+    and a fast compression (the sim's 921 kB images shrink ~40×, in 0.2 ms)."""
+
+    def __init__(self, path: Path, namespace: str, run: dict[str, Any] | None = None) -> None:
+        self.path = path
+        self._file = lz4.frame.open(path, mode="xb")  # never over an earlier spool
+        header = json.dumps({"namespace": namespace, "run": run}).encode()
+        self._file.write(SPOOL_MAGIC + struct.pack("<I", len(header)) + header)
+        self._file.flush()  # a block of its own: a spool cut short still says what it is
+        self._lock = threading.Lock()
+        self.count = 0
+
+    def append(self, key: str, payload: bytes) -> None:
+        raw_key = key.encode()
+        with self._lock:
+            self._file.write(SPOOL_RECORD.pack(len(raw_key), len(payload)) + raw_key)
+            self._file.write(payload)
+            self.count += 1
+
+    def close(self) -> None:
+        with self._lock:
+            self._file.close()
+
+
+class SpoolError(ValueError):
+    """A file that is not a spool; the message names the file and what was wrong."""
+
+
+def read_spool(path: Path) -> tuple[dict[str, Any], Iterator[tuple[str, bytes]]]:
+    """A spool's header ({"namespace", "run"}) and its samples in order. A spool cut short (its
+    recorder killed) gives the samples up to the cut, and logs where it ended."""
+    file = lz4.frame.open(path, mode="rb")
+    try:
+        magic = file.read(len(SPOOL_MAGIC))
+        if magic != SPOOL_MAGIC:
+            raise SpoolError(f"{path}: not a reactive-nav spool (it starts {magic[:24]!r})")
+        (length,) = struct.unpack("<I", file.read(4))
+        header = json.loads(file.read(length))
+    except (EOFError, RuntimeError, OSError, struct.error, ValueError) as exc:
+        file.close()
+        if isinstance(exc, SpoolError):
+            raise
+        raise SpoolError(f"{path}: its header is unreadable: {exc}") from exc
+    return header, _spool_samples(path, file)
+
+
+def _spool_samples(path: Path, file: Any) -> Iterator[tuple[str, bytes]]:
+    count = 0
+    with file:
+        try:
+            while head := file.read(SPOOL_RECORD.size):
+                key_length, payload_length = SPOOL_RECORD.unpack(head)
+                key = file.read(key_length).decode()
+                payload = file.read(payload_length)
+                if len(payload) != payload_length:
+                    raise EOFError("a sample cut short")
+                yield key, payload
+                count += 1
+        except (EOFError, RuntimeError, OSError, struct.error, UnicodeDecodeError) as exc:
+            log.warning("%s: cut short after %d samples (%s): the rest is lost", path, count, exc)
+
+
+def convert_spool(spool: Path, bag: Path, compress: bool = True) -> BagWriter:
+    """The bag ``bag`` from the spool ``spool``: each sample written as if it had come live."""
+    header, samples = read_spool(spool)
+    writer = BagWriter(bag, header["namespace"], compress)
+    try:
+        if header.get("run") is not None:
+            writer.write_run(header["run"])
+        for key, payload in samples:
+            writer.write(key, payload)
+    finally:
+        writer.close()
+    return writer
+
+
 class BagRecorder:
-    """Subscribes to every key of ``namespace`` in ``session`` and writes them on a thread of
-    its own, so a subscriber callback only copies the payload into a queue."""
+    """Subscribes to every key of ``namespace`` in ``session``. By default each sample only goes
+    into a :class:`Spool`, and :meth:`close` writes the bag from it (then removes it); with
+    ``live``, a thread of its own writes the bag as samples come (a subscriber callback only
+    queues the payload)."""
 
     def __init__(
-        self, session: zenoh.Session, namespace: str, path: Path, compress: bool = True
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        path: Path,
+        compress: bool = True,
+        run: dict[str, Any] | None = None,
+        live: bool = False,
     ) -> None:
-        self.bag = BagWriter(path, namespace, compress)
-        self._queue: queue.SimpleQueue[tuple[str, bytes] | None] = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._drain, name="bag", daemon=True)
-        self._thread.start()
-        self._subscriber = session.declare_subscriber(f"{namespace}/**", self._on_sample)
+        self.path, self.compress = path, compress
+        self.bag: BagWriter | None = None
+        self.spool: Spool | None = None
+        self._thread: threading.Thread | None = None
+        self.recording_cpu_s = self.converting_cpu_s = 0.0
+        if live:
+            self.bag = BagWriter(path, namespace, compress)
+            if run is not None:
+                self.bag.write_run(run)
+            self._queue: queue.SimpleQueue[tuple[str, bytes] | None] = queue.SimpleQueue()
+            self._thread = threading.Thread(target=self._drain, name="bag", daemon=True)
+            self._thread.start()
+            callback = self._queue_sample
+        else:
+            if path.exists():  # as BagWriter would say, before a whole recording is spooled
+                raise FileExistsError(f"{path} exists; a bag is never overwritten")
+            self.spool = Spool(spool_path(path), namespace, run)
+            callback = self._spool_sample
+        self._started_cpu_s = time.process_time()
+        self._subscriber = session.declare_subscriber(f"{namespace}/**", callback)
 
-    def _on_sample(self, sample: zenoh.Sample) -> None:
+    def _spool_sample(self, sample: zenoh.Sample) -> None:
+        self.spool.append(str(sample.key_expr), sample.payload.to_bytes())
+
+    def _queue_sample(self, sample: zenoh.Sample) -> None:
         self._queue.put((str(sample.key_expr), sample.payload.to_bytes()))
 
     def _drain(self) -> None:
@@ -163,12 +284,29 @@ class BagRecorder:
             except Exception:
                 log.exception("record: could not write a sample of %s", item[0])
 
-    def close(self) -> None:
+    def close(self) -> BagWriter:
         """Stop subscribing, write what came, and close the bag (its metadata.yaml)."""
         self._subscriber.undeclare()
-        self._queue.put(None)
-        self._thread.join()
-        self.bag.close()
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self.bag.close()
+            self.recording_cpu_s = time.process_time() - self._started_cpu_s
+            return self.bag
+        self.spool.close()
+        stopped_cpu_s = time.process_time()
+        self.recording_cpu_s = stopped_cpu_s - self._started_cpu_s
+        self.bag = convert_spool(self.spool.path, self.path, self.compress)
+        self.converting_cpu_s = time.process_time() - stopped_cpu_s
+        self.spool.path.unlink()
+        return self.bag
+
+    def summary(self) -> str:
+        converting = f", {self.converting_cpu_s:.1f} s writing the bag" if self.spool else ""
+        return (
+            f"{self.bag.summary()}; {self.recording_cpu_s:.1f} s of CPU while recording"
+            + converting
+        )
 
 
 def parser(command: str = "record") -> argparse.ArgumentParser:
@@ -198,6 +336,12 @@ def parser(command: str = "record") -> argparse.ArgumentParser:
         help="write the MCAP chunks uncompressed (default: zstd)",
     )
     p.add_argument(
+        "--live",
+        action="store_true",
+        help=f"write the bag as samples come (default: spool them into BAG{SPOOL_SUFFIX} and "
+        "write the bag when the recording stops, which takes the pipeline's CPU only after it)",
+    )
+    p.add_argument(
         "--run-settings",
         type=Path,
         metavar="JSON",
@@ -225,12 +369,13 @@ def main(argv: Sequence[str], command: str = "record") -> int:
     except ValueError as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
-    if args.out.exists():
-        print(
-            f"reactive-nav {command}: {args.out} exists; a bag is never overwritten",
-            file=sys.stderr,
-        )
-        return 2
+    for path in (args.out, spool_path(args.out)):
+        if path.exists():
+            print(
+                f"reactive-nav {command}: {path} exists; a bag is never overwritten",
+                file=sys.stderr,
+            )
+            return 2
     stop = install_stop_handlers()
     if args.exit_with_parent is not None:
         stop_with_parent(stop, args.exit_with_parent)
@@ -240,16 +385,20 @@ def main(argv: Sequence[str], command: str = "record") -> int:
         print(f"reactive-nav {command}: --run-settings {args.run_settings}: {exc}", file=sys.stderr)
         return 2
     with zenoh.open(zenoh_config(args)) as session:
-        recorder = BagRecorder(session, namespace, args.out, args.compress)
-        if run is not None:
-            recorder.bag.write_run(run)
+        recorder = BagRecorder(session, namespace, args.out, args.compress, run, args.live)
         # said once subscribed: who waits for it (run --record) misses nothing after it
         token = session.liveliness().declare_token(liveliness_key(namespace, RECORD_TOKEN))
         print(f"recording {namespace}/** into {args.out} (Ctrl-C to stop)", file=sys.stderr)
         stop.wait(args.duration)
         token.undeclare()
-        recorder.close()
-    print(f"{recorder.bag.summary()}; {time.process_time():.1f} s of CPU", flush=True)
+        try:
+            recorder.close()
+        except (OSError, WriterError) as exc:
+            spool = recorder.spool.path if recorder.spool else None
+            kept = f"; the samples are kept in {spool}" if spool and spool.exists() else ""
+            print(f"reactive-nav {command}: writing {args.out}: {exc}{kept}", file=sys.stderr)
+            return 1
+    print(recorder.summary(), flush=True)
     return 0
 
 
@@ -276,15 +425,26 @@ def info(path: Path) -> str:
 
 
 def info_main(argv: Sequence[str], command: str = "bag") -> int:
-    p = argparse.ArgumentParser(prog=f"reactive-nav {command}", description="what a bag holds")
-    p.add_argument("verb", choices=("info",))
-    p.add_argument("bag", type=Path, metavar="BAG")
+    p = argparse.ArgumentParser(
+        prog=f"reactive-nav {command}",
+        description=f"info BAG: what a bag holds; convert BAG{SPOOL_SUFFIX}: the bag from the "
+        "spool a recording left (its recorder killed before it wrote the bag)",
+    )
+    p.add_argument("verb", choices=("info", "convert"))
+    p.add_argument("bag", type=Path, metavar="BAG", help="a bag (info) or a spool (convert)")
     args = p.parse_args(argv)
     try:
-        print(info(args.bag))
-    except (OSError, ReaderError) as exc:
-        print(f"reactive-nav {command} info: {args.bag}: {exc}", file=sys.stderr)
+        if args.verb == "info":
+            print(info(args.bag))
+            return 0
+        if args.bag.suffix != SPOOL_SUFFIX:
+            raise SpoolError(f"expected a spool, NAME{SPOOL_SUFFIX}")
+        bag = args.bag.with_suffix("")
+        print(convert_spool(args.bag, bag).summary())
+    except (OSError, ReaderError, WriterError, SpoolError) as exc:
+        print(f"reactive-nav {command} {args.verb}: {args.bag}: {exc}", file=sys.stderr)
         return 2
+    args.bag.unlink()
     return 0
 
 

@@ -57,7 +57,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "topics": ("deploy.inspect", "list every key with its message type and rate"),
     "pub": ("deploy.inspect", "publish a message on a key, once or at a rate"),
     "record": ("deploy.bag", "record every key of a namespace into a rosbag2 MCAP bag"),
-    "bag": ("deploy.bag", "bag info BAG: a bag's duration, channels, types and counts"),
+    "bag": (
+        "deploy.bag",
+        "bag info BAG: a bag's duration, channels, types and counts; bag convert BAG.spool",
+    ),
     "view": ("deploy.view", "a live Foxglove WebSocket view of a namespace (ws://HOST:8765)"),
     "replay": ("deploy.replay", "the controllers on a recorded run's sensor data (--check)"),
     "certs": ("deploy.certs", "a CA and a certificate per identity for up --secure (mTLS, ACL)"),

@@ -70,7 +70,8 @@ log = logging.getLogger(__name__)
 RECORDER = "recorder"
 BAG_DIR = "bag"  # run --record: the bag's directory in the run's out
 BAG_PROCESS = "record"  # ... and its process (logs/record.log)
-BAG_CLOSE_S = 30.0  # for it to write what it has queued and close the bag
+BAG_CLOSE_S = 30.0  # for it to write the bag from its spool and close it: this long, and ...
+BAG_CLOSE_PER_SIM_S = 2.0  # ... this long per sim second recorded (~0.5 s here, when idle)
 CLI_ENTRY = (sys.executable, "-m", "deploy.cli")
 ROS2_GATEWAY = "ros2_gateway"
 START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
@@ -315,7 +316,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             log.error("%s", exc)
         finally:
             processes.stop()
-            bag.stop(BAG_CLOSE_S)  # after the services: it has all they sent
+            # after the services: it has all they sent
+            bag.stop(BAG_CLOSE_S + BAG_CLOSE_PER_SIM_S * recorder.record.sim_time_s)
             if bag.exited().get(BAG_PROCESS, 0) != 0:
                 log.error("the recording failed:\n%s", bag.log_tail(BAG_PROCESS))
             elif config.record:
@@ -362,9 +364,12 @@ def start_bag(
     any service starts, so it misses nothing."""
     if not config.record:
         return
+    from deploy.bag import spool_path  # rosbags' typestore: loaded only to record
+
     path = config.out / BAG_DIR
     if path.exists():
         shutil.rmtree(path)
+    spool_path(path).unlink(missing_ok=True)  # a recording killed last time left it
     settings = config.out / "bag_run.json"
     settings.write_text(
         json.dumps(

@@ -15,7 +15,20 @@ from common import ros2
 from common.messages import Clock, Header, Image, Int32, LaserScan, SimTruth, Time
 from common.ros2_scene import DERIVED
 from common.topics import TOPICS
-from deploy.bag import RAW_PREFIX, BagWriter, info, topic_of_channel
+from deploy.bag import (
+    RAW_PREFIX,
+    SPOOL_MAGIC,
+    BagRecorder,
+    BagWriter,
+    Spool,
+    SpoolError,
+    convert_spool,
+    info,
+    info_main,
+    read_spool,
+    spool_path,
+    topic_of_channel,
+)
 
 NS = "robot1"
 
@@ -48,21 +61,29 @@ def image(stamp_ns: int) -> Image:
     return Image(Header.at(stamp_ns, "xtion_rgb_optical_frame"), 2, 2, "rgb8", 0, 6, bytes(12))
 
 
+def samples() -> list[tuple[str, bytes]]:
+    """What a recorder hears: 12 ticks of a run, then a malformed scan and a key of no topic."""
+    out = []
+    for tick in range(12):
+        out.append((key("clock"), clock(tick).encode()))
+        if tick % 6 == 0:
+            out.append((key("scan"), scan(tick * 10_000_000).encode()))
+        if tick % 3 == 0:
+            out.append((key("image"), image(tick * 10_000_000).encode()))
+        truth = SimTruth(Header.at(tick * 10_000_000), [0.1 * tick, 0, 0], 0, [0, 0, 1, 0])
+        out.append((key("truth"), truth.encode()))
+    out.append((key("mix_mode"), Int32(Header.at(110_000_000), 1).encode()))
+    out.append((key("scan"), b"\x93not a scan"))  # at the last clock's time
+    out.append((f"{NS}/someone/else", b"\x01\x02"))
+    return out
+
+
 @pytest.fixture
 def bag(tmp_path: Path) -> Path:
     path = tmp_path / "bag"
     writer = BagWriter(path, NS)
-    for tick in range(12):
-        writer.write(key("clock"), clock(tick).encode())
-        if tick % 6 == 0:
-            writer.write(key("scan"), scan(tick * 10_000_000).encode())
-        if tick % 3 == 0:
-            writer.write(key("image"), image(tick * 10_000_000).encode())
-        truth = SimTruth(Header.at(tick * 10_000_000), [0.1 * tick, 0, 0], 0, [0, 0, 1, 0])
-        writer.write(key("truth"), truth.encode())
-    writer.write(key("mix_mode"), Int32(Header.at(110_000_000), 1).encode())
-    writer.write(key("scan"), b"\x93not a scan")  # at the last clock's time
-    writer.write(f"{NS}/someone/else", b"\x01\x02")
+    for sample in samples():
+        writer.write(*sample)
     writer.close()
     assert writer.malformed == {key("scan"): 1}
     return path
@@ -151,3 +172,126 @@ def test_the_scene_the_view_shows_is_kept_too(bag: Path) -> None:
     tf = ros2.TYPESTORE.deserialize_cdr(channels["/tf"][-1][1], "tf2_msgs/msg/TFMessage")
     base = next(t for t in tf.transforms if t.child_frame_id == "base_footprint")
     assert base.transform.translation.x == pytest.approx(1.1)
+
+
+# --- the spool: what a recording writes while the run goes on --------------------------------
+
+RUN = {"scenario_name": "armchair", "clock": "lockstep"}
+
+
+@pytest.fixture
+def spool(tmp_path: Path) -> Path:
+    spool = Spool(spool_path(tmp_path / "bag"), NS, RUN)
+    for sample in samples():
+        spool.append(*sample)
+    spool.close()
+    assert spool.count == len(samples())
+    return spool.path
+
+
+def test_a_spool_gives_back_its_samples_in_order(spool: Path) -> None:
+    assert spool.name == "bag.spool"
+    header, back = read_spool(spool)
+    assert header == {"namespace": NS, "run": RUN}
+    assert list(back) == samples()
+
+
+def test_the_bag_from_a_spool_is_the_bag_written_live(spool: Path, bag: Path) -> None:
+    converted = convert_spool(spool, spool.with_name("converted"))
+    assert converted.malformed == {key("scan"): 1}
+    live = read_rosbags(bag)
+    from_spool = read_rosbags(converted.path)
+    run_channel = from_spool.pop("/reactive_nav/run")  # the run's settings, for a replay
+    assert from_spool == live
+    text = ros2.TYPESTORE.deserialize_cdr(run_channel[0][1], "std_msgs/msg/String")
+    assert (
+        run_channel[0][0] == 0 and text.data == '{"scenario_name": "armchair", "clock": "lockstep"}'
+    )
+
+
+def test_a_spool_cut_short_gives_the_samples_before_the_cut(tmp_path: Path) -> None:
+    spool = Spool(tmp_path / "long.spool", NS)
+    written = samples() * 200  # ~500 kB: several LZ4 blocks of 64 kB
+    for sample in written:
+        spool.append(*sample)
+    spool.close()
+    cut = tmp_path / "cut.spool"
+    data = spool.path.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])  # a recorder killed mid-write
+    _, back = read_spool(cut)
+    got = list(back)
+    assert 0 < len(got) < len(written)
+    assert got == written[: len(got)]
+
+
+def test_a_file_that_is_no_spool_is_named(tmp_path: Path) -> None:
+    import lz4.frame
+
+    other = tmp_path / "other.spool"
+    other.write_bytes(lz4.frame.compress(b"hello, world" * 4))
+    with pytest.raises(SpoolError, match=r"other\.spool: not a reactive-nav spool"):
+        read_spool(other)
+    truncated = tmp_path / "short.spool"
+    truncated.write_bytes(lz4.frame.compress(SPOOL_MAGIC + b"\x10"))
+    with pytest.raises(SpoolError, match=r"short\.spool: its header is unreadable"):
+        read_spool(truncated)
+
+
+def test_bag_convert_writes_the_bag_and_removes_the_spool(
+    spool: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert info_main(["convert", str(spool)]) == 0
+    assert not spool.exists()
+    bag = spool.with_suffix("")
+    assert "messages on" in capsys.readouterr().out
+    assert len(read_rosbags(bag)["/clock"]) == 12
+    assert info_main(["convert", str(bag)]) == 2  # not a spool: said, nothing touched
+    assert "expected a spool" in capsys.readouterr().err
+
+
+class _Subscription:
+    """What a session would hand the recorder's callback; the test calls it instead."""
+
+    def __init__(self) -> None:
+        self.callback = None
+        self.key_expr = ""
+
+    def declare_subscriber(self, key_expr: str, callback):
+        self.key_expr, self.callback = key_expr, callback
+        return self
+
+    def undeclare(self) -> None:
+        self.callback = None
+
+
+class _Sample:
+    def __init__(self, key: str, payload: bytes) -> None:
+        self.key_expr, self._payload = key, payload
+        self.payload = self
+
+    def to_bytes(self) -> bytes:
+        return self._payload
+
+
+@pytest.mark.parametrize("live", [False, True])
+def test_a_recording_spooled_or_live_makes_the_same_bag(
+    live: bool, bag: Path, tmp_path: Path
+) -> None:
+    session = _Subscription()
+    path = tmp_path / "recorded"
+    recorder = BagRecorder(session, NS, path, run=RUN, live=live)
+    assert session.key_expr == f"{NS}/**"
+    assert spool_path(path).exists() != live  # spooled: nothing in the bag until it stops
+    for sample in samples():
+        session.callback(_Sample(*sample))
+    recorder.close()
+    assert session.callback is None and not spool_path(path).exists()
+    channels = read_rosbags(path)
+    assert len(channels.pop("/reactive_nav/run")) == 1
+    assert channels == read_rosbags(bag)
+    assert "messages on" in recorder.summary()
+
+
+def test_a_recording_never_overwrites_a_bag(bag: Path) -> None:
+    with pytest.raises(FileExistsError, match="a bag is never overwritten"):
+        BagRecorder(_Subscription(), NS, bag)
