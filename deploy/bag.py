@@ -172,8 +172,12 @@ class Spool:
         self.count = 0
 
     def append(self, key: str, payload: bytes) -> None:
+        """One sample; none after :meth:`close` (a callback still running as the subscriber
+        goes is too late for the recording)."""
         raw_key = key.encode()
         with self._lock:
+            if self._file.closed:
+                return
             self._file.write(SPOOL_RECORD.pack(len(raw_key), len(payload)) + raw_key)
             self._file.write(payload)
             self.count += 1

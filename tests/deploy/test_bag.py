@@ -185,6 +185,7 @@ def spool(tmp_path: Path) -> Path:
     for sample in samples():
         spool.append(*sample)
     spool.close()
+    spool.append(key("clock"), clock(12).encode())  # too late: not kept
     assert spool.count == len(samples())
     return spool.path
 
