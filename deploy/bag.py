@@ -28,6 +28,7 @@ import argparse
 import json
 import logging
 import queue
+import shutil
 import struct
 import sys
 import threading
@@ -72,6 +73,8 @@ EXACT_ROS2_FORM = (Image,)  # types whose ROS 2 form is every field of ours: no 
 SPOOL_SUFFIX = ".spool"
 SPOOL_MAGIC = b"reactive-nav spool 1\n"
 SPOOL_RECORD = struct.Struct("<HI")  # a sample: its key's length, its payload's; then both
+SPOOL_END = SPOOL_RECORD.pack(0, 0)  # the end mark (no key is empty)
+PARTIAL_SUFFIX = ".partial"  # a bag being written from its spool
 
 
 class BagWriter:
@@ -159,84 +162,143 @@ def spool_path(bag: Path) -> Path:
 
 class Spool:
     """Samples (key, payload) appended in arrival order to an LZ4-framed file, after a header
-    that says the namespace and the run's settings. Appending is thread-safe and costs a copy
-    and a fast compression (the sim's 921 kB images shrink ~40×, in 0.2 ms)."""
+    that says the namespace and the run's settings, and ended by an end mark when closed (a
+    spool without one was cut short). Appending is thread-safe and costs a copy and a fast
+    compression (the sim's 921 kB images shrink ~40×, in 0.2 ms)."""
 
     def __init__(self, path: Path, namespace: str, run: dict[str, Any] | None = None) -> None:
         self.path = path
         self._file = lz4.frame.open(path, mode="xb")  # never over an earlier spool
         header = json.dumps({"namespace": namespace, "run": run}).encode()
         self._file.write(SPOOL_MAGIC + struct.pack("<I", len(header)) + header)
-        self._file.flush()  # a block of its own: a spool cut short still says what it is
+        self._file.flush()  # a frame of its own: a spool cut short still says what it is
         self._lock = threading.Lock()
         self.count = 0
+        self.error: OSError | None = None  # the first write that failed: nothing kept after it
 
     def append(self, key: str, payload: bytes) -> None:
         """One sample; none after :meth:`close` (a callback still running as the subscriber
-        goes is too late for the recording)."""
+        goes is too late for the recording) or after a failed write (said by :meth:`close`)."""
         raw_key = key.encode()
+        record = SPOOL_RECORD.pack(len(raw_key), len(payload)) + raw_key + payload
         with self._lock:
-            if self._file.closed:
+            if self._file.closed or self.error is not None:
                 return
-            self._file.write(SPOOL_RECORD.pack(len(raw_key), len(payload)) + raw_key)
-            self._file.write(payload)
+            try:
+                self._file.write(record)
+            except OSError as exc:  # a full disk: this callback's thread cannot say it
+                self.error = exc
+                log.error("record: %s: could not spool a sample of %s: %s", self.path, key, exc)
+                return
             self.count += 1
 
     def close(self) -> None:
+        """The end mark, then the file closed; raises the first failed write, if any."""
         with self._lock:
-            self._file.close()
+            if self._file.closed:
+                return
+            try:
+                if self.error is None:
+                    self._file.write(SPOOL_END)
+            finally:
+                self._file.close()
+        if self.error is not None:
+            raise OSError(f"{self.path}: spooling stopped after {self.count} samples: {self.error}")
 
 
 class SpoolError(ValueError):
     """A file that is not a spool; the message names the file and what was wrong."""
 
 
-def read_spool(path: Path) -> tuple[dict[str, Any], Iterator[tuple[str, bytes]]]:
-    """A spool's header ({"namespace", "run"}) and its samples in order. A spool cut short (its
-    recorder killed) gives the samples up to the cut, and logs where it ended."""
-    file = lz4.frame.open(path, mode="rb")
-    try:
-        magic = file.read(len(SPOOL_MAGIC))
-        if magic != SPOOL_MAGIC:
-            raise SpoolError(f"{path}: not a reactive-nav spool (it starts {magic[:24]!r})")
-        (length,) = struct.unpack("<I", file.read(4))
-        header = json.loads(file.read(length))
-    except (EOFError, RuntimeError, OSError, struct.error, ValueError) as exc:
-        file.close()
-        if isinstance(exc, SpoolError):
-            raise
-        raise SpoolError(f"{path}: its header is unreadable: {exc}") from exc
-    return header, _spool_samples(path, file)
+class SpoolReader:
+    """A spool's header (``namespace``, ``run``) and, iterated once, its samples in order.
+    After the iteration ``cut`` says why a spool without its end mark ended (its recorder
+    killed: the samples up to its last whole LZ4 block are given), None for a whole one."""
 
-
-def _spool_samples(path: Path, file: Any) -> Iterator[tuple[str, bytes]]:
-    count = 0
-    with file:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.count = 0
+        self.cut: str | None = None
+        self._file = lz4.frame.open(path, mode="rb")
         try:
-            while head := file.read(SPOOL_RECORD.size):
-                key_length, payload_length = SPOOL_RECORD.unpack(head)
-                key = file.read(key_length).decode()
-                payload = file.read(payload_length)
-                if len(payload) != payload_length:
-                    raise EOFError("a sample cut short")
-                yield key, payload
-                count += 1
-        except (EOFError, RuntimeError, OSError, struct.error, UnicodeDecodeError) as exc:
-            log.warning("%s: cut short after %d samples (%s): the rest is lost", path, count, exc)
+            self.namespace, self.run = self._header()
+        except (EOFError, RuntimeError, OSError, struct.error, ValueError) as exc:
+            self._file.close()
+            if isinstance(exc, SpoolError):
+                raise
+            raise SpoolError(f"{path}: its header is unreadable: {exc}") from exc
+
+    def _header(self) -> tuple[str, dict[str, Any] | None]:
+        magic = self._file.read(len(SPOOL_MAGIC))
+        if magic != SPOOL_MAGIC:
+            raise SpoolError(f"{self.path}: not a reactive-nav spool (it starts {magic[:24]!r})")
+        (length,) = struct.unpack("<I", self._file.read(4))
+        header = json.loads(self._file.read(length))
+        if not isinstance(header, dict) or not isinstance(header.get("namespace"), str):
+            raise SpoolError(f"{self.path}: its header has no namespace: {header!r:.80}")
+        run = header.get("run")
+        if run is not None and not isinstance(run, dict):
+            raise SpoolError(f"{self.path}: its header's run is not a table: {run!r:.80}")
+        return header["namespace"], run
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __iter__(self) -> Iterator[tuple[str, bytes]]:
+        with self._file as file:
+            try:
+                while True:
+                    head = file.read(SPOOL_RECORD.size)
+                    if len(head) != SPOOL_RECORD.size:
+                        raise EOFError("no end mark" if not head else "a sample cut short")
+                    if head == SPOOL_END:
+                        return
+                    key_length, payload_length = SPOOL_RECORD.unpack(head)
+                    raw_key = file.read(key_length)
+                    payload = file.read(payload_length)
+                    if len(raw_key) != key_length or len(payload) != payload_length:
+                        raise EOFError("a sample cut short")
+                    yield raw_key.decode(), payload
+                    self.count += 1
+            except (EOFError, RuntimeError, OSError, struct.error, UnicodeDecodeError) as exc:
+                self.cut = f"{self.path}: cut short after {self.count} samples ({exc})"
+                log.warning("%s: the rest is lost", self.cut)
 
 
-def convert_spool(spool: Path, bag: Path, compress: bool = True) -> BagWriter:
-    """The bag ``bag`` from the spool ``spool``: each sample written as if it had come live."""
-    header, samples = read_spool(spool)
-    writer = BagWriter(bag, header["namespace"], compress)
+def read_spool(path: Path) -> SpoolReader:
+    return SpoolReader(path)
+
+
+def convert_spool(spool: Path, bag: Path, compress: bool = True) -> tuple[BagWriter, str | None]:
+    """The bag ``bag`` from the spool ``spool``, each sample written as if it had come live (one
+    that cannot be is logged and left out, as live), and why the spool ended short (None: it
+    was whole). The bag is written in ``bag.partial/`` and moved to ``bag`` once closed, so a
+    conversion cut short leaves no half bag (and the next one starts again)."""
+    reader = read_spool(spool)
+    partial = bag.with_name(bag.name + PARTIAL_SUFFIX)
     try:
-        if header.get("run") is not None:
-            writer.write_run(header["run"])
-        for key, payload in samples:
-            writer.write(key, payload)
+        if bag.exists():
+            raise FileExistsError(f"{bag} exists; a bag is never overwritten")
+        shutil.rmtree(partial, ignore_errors=True)  # a conversion killed before
+        partial.mkdir()
+        writer = BagWriter(partial / bag.name, reader.namespace, compress)
+    except BaseException:
+        reader.close()
+        raise
+    try:
+        if reader.run is not None:
+            writer.write_run(reader.run)
+        for key, payload in reader:
+            try:
+                writer.write(key, payload)
+            except Exception:
+                log.exception("record: could not write a sample of %s", key)
     finally:
         writer.close()
-    return writer
+    (partial / bag.name).rename(bag)
+    partial.rmdir()
+    writer.path = bag
+    return writer, reader.cut
 
 
 class BagRecorder:
@@ -297,11 +359,13 @@ class BagRecorder:
             self.bag.close()
             self.recording_cpu_s = time.process_time() - self._started_cpu_s
             return self.bag
-        self.spool.close()
+        self.spool.close()  # raises a failed write: the spool is kept, converted by hand
         stopped_cpu_s = time.process_time()
         self.recording_cpu_s = stopped_cpu_s - self._started_cpu_s
-        self.bag = convert_spool(self.spool.path, self.path, self.compress)
+        self.bag, cut = convert_spool(self.spool.path, self.path, self.compress)
         self.converting_cpu_s = time.process_time() - stopped_cpu_s
+        if cut is not None:  # this process wrote it whole: something else cut it
+            raise OSError(f"{cut}; the bag has what came before, the spool is kept")
         self.spool.path.unlink()
         return self.bag
 
@@ -373,13 +437,19 @@ def main(argv: Sequence[str], command: str = "record") -> int:
     except ValueError as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)
         return 2
-    for path in (args.out, spool_path(args.out)):
-        if path.exists():
-            print(
-                f"reactive-nav {command}: {path} exists; a bag is never overwritten",
-                file=sys.stderr,
-            )
-            return 2
+    if args.out.exists():
+        print(
+            f"reactive-nav {command}: {args.out} exists; a bag is never overwritten",
+            file=sys.stderr,
+        )
+        return 2
+    if spool_path(args.out).exists():
+        print(
+            f"reactive-nav {command}: {spool_path(args.out)} exists, a recording's that never "
+            f"wrote its bag: `reactive-nav bag convert {spool_path(args.out)}` writes it",
+            file=sys.stderr,
+        )
+        return 2
     stop = install_stop_handlers()
     if args.exit_with_parent is not None:
         stop_with_parent(stop, args.exit_with_parent)
@@ -443,11 +513,14 @@ def info_main(argv: Sequence[str], command: str = "bag") -> int:
             return 0
         if args.bag.suffix != SPOOL_SUFFIX:
             raise SpoolError(f"expected a spool, NAME{SPOOL_SUFFIX}")
-        bag = args.bag.with_suffix("")
-        print(convert_spool(args.bag, bag).summary())
+        writer, cut = convert_spool(args.bag, args.bag.with_suffix(""))
     except (OSError, ReaderError, WriterError, SpoolError) as exc:
         print(f"reactive-nav {command} {args.verb}: {args.bag}: {exc}", file=sys.stderr)
         return 2
+    print(writer.summary())
+    if cut is not None:  # as a killed recorder leaves it: said, and the spool kept
+        print(f"reactive-nav {command} convert: {cut}; the spool is kept", file=sys.stderr)
+        return 0
     args.bag.unlink()
     return 0
 

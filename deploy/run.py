@@ -369,7 +369,11 @@ def start_bag(
     path = config.out / BAG_DIR
     if path.exists():
         shutil.rmtree(path)
-    spool_path(path).unlink(missing_ok=True)  # a recording killed last time left it
+    if spool_path(path).exists():  # a recording killed last time left it, as the bag it replaces
+        log.warning(
+            "removing %s, the last recording's, which never wrote its bag", spool_path(path)
+        )
+        spool_path(path).unlink()
     settings = config.out / "bag_run.json"
     settings.write_text(
         json.dumps(

@@ -4,8 +4,10 @@ that the rosbags reader and the MCAP project's own reader both open."""
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
+import lz4.frame
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -25,6 +27,7 @@ from deploy.bag import (
     convert_spool,
     info,
     info_main,
+    main,
     read_spool,
     spool_path,
     topic_of_channel,
@@ -192,13 +195,15 @@ def spool(tmp_path: Path) -> Path:
 
 def test_a_spool_gives_back_its_samples_in_order(spool: Path) -> None:
     assert spool.name == "bag.spool"
-    header, back = read_spool(spool)
-    assert header == {"namespace": NS, "run": RUN}
-    assert list(back) == samples()
+    reader = read_spool(spool)
+    assert (reader.namespace, reader.run) == (NS, RUN)
+    assert list(reader) == samples()
+    assert reader.cut is None  # its end mark was read
 
 
 def test_the_bag_from_a_spool_is_the_bag_written_live(spool: Path, bag: Path) -> None:
-    converted = convert_spool(spool, spool.with_name("converted"))
+    converted, cut = convert_spool(spool, spool.with_name("converted"))
+    assert cut is None and converted.path == spool.with_name("converted")
     assert converted.malformed == {key("scan"): 1}
     live = read_rosbags(bag)
     from_spool = read_rosbags(converted.path)
@@ -219,15 +224,14 @@ def test_a_spool_cut_short_gives_the_samples_before_the_cut(tmp_path: Path) -> N
     cut = tmp_path / "cut.spool"
     data = spool.path.read_bytes()
     cut.write_bytes(data[: len(data) // 2])  # a recorder killed mid-write
-    _, back = read_spool(cut)
-    got = list(back)
+    reader = read_spool(cut)
+    got = list(reader)
     assert 0 < len(got) < len(written)
     assert got == written[: len(got)]
+    assert reader.cut is not None and f"cut.spool: cut short after {len(got)} samples" in reader.cut
 
 
 def test_a_file_that_is_no_spool_is_named(tmp_path: Path) -> None:
-    import lz4.frame
-
     other = tmp_path / "other.spool"
     other.write_bytes(lz4.frame.compress(b"hello, world" * 4))
     with pytest.raises(SpoolError, match=r"other\.spool: not a reactive-nav spool"):
@@ -236,6 +240,11 @@ def test_a_file_that_is_no_spool_is_named(tmp_path: Path) -> None:
     truncated.write_bytes(lz4.frame.compress(SPOOL_MAGIC + b"\x10"))
     with pytest.raises(SpoolError, match=r"short\.spool: its header is unreadable"):
         read_spool(truncated)
+    header = b'{"run": null}'
+    nameless = tmp_path / "nameless.spool"
+    nameless.write_bytes(lz4.frame.compress(SPOOL_MAGIC + struct.pack("<I", len(header)) + header))
+    with pytest.raises(SpoolError, match=r"nameless\.spool: its header has no namespace"):
+        read_spool(nameless)
 
 
 def test_bag_convert_writes_the_bag_and_removes_the_spool(
@@ -248,6 +257,16 @@ def test_bag_convert_writes_the_bag_and_removes_the_spool(
     assert len(read_rosbags(bag)["/clock"]) == 12
     assert info_main(["convert", str(bag)]) == 2  # not a spool: said, nothing touched
     assert "expected a spool" in capsys.readouterr().err
+
+
+def test_bag_convert_keeps_a_spool_cut_short(
+    spool: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cut = tmp_path / "cut.spool"
+    cut.write_bytes(spool.read_bytes()[:-40])  # its last block cut, as at a kill
+    assert info_main(["convert", str(cut)]) == 0
+    assert "cut short after" in capsys.readouterr().err and cut.exists()
+    assert (tmp_path / "cut").is_dir()
 
 
 class _Subscription:
@@ -296,3 +315,73 @@ def test_a_recording_spooled_or_live_makes_the_same_bag(
 def test_a_recording_never_overwrites_a_bag(bag: Path) -> None:
     with pytest.raises(FileExistsError, match="a bag is never overwritten"):
         BagRecorder(_Subscription(), NS, bag)
+
+
+def test_a_spool_with_no_end_mark_was_cut_short(tmp_path: Path) -> None:
+    spool = Spool(tmp_path / "killed.spool", NS)
+    for sample in samples():
+        spool.append(*sample)  # still in LZ4's buffer: only the header is on disk
+    killed = tmp_path / "at_the_kill.spool"
+    killed.write_bytes(spool.path.read_bytes())
+    spool.close()
+    reader = read_spool(killed)
+    assert reader.namespace == NS and list(reader) == []
+    assert reader.cut is not None and "no end mark" in reader.cut
+
+
+def test_a_conversion_killed_before_is_done_again(spool: Path) -> None:
+    partial = spool.with_name("bag.partial")
+    (partial / "bag").mkdir(parents=True)  # what a conversion killed midway leaves
+    (partial / "bag" / "bag.mcap").write_bytes(b"half")
+    bag = spool.with_suffix("")
+    writer, cut = convert_spool(spool, bag)
+    assert cut is None and writer.path == bag and not partial.exists()
+    assert len(read_rosbags(bag)["/clock"]) == 12
+    with pytest.raises(FileExistsError, match="a bag is never overwritten"):
+        convert_spool(spool, bag)
+
+
+def test_a_sample_the_bag_cannot_take_is_left_out(
+    spool: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    write = BagWriter.write
+
+    def failing(self: BagWriter, key_: str, payload: bytes) -> None:
+        if key_ == key("truth") and payload == next(p for k, p in samples() if k == key_):
+            raise ValueError("a writer's failure")
+        write(self, key_, payload)
+
+    monkeypatch.setattr(BagWriter, "write", failing)
+    writer, _ = convert_spool(spool, spool.with_suffix(""))
+    assert len(read_rosbags(writer.path)["/sim/truth"]) == 11  # of 12: the rest are kept
+
+
+def test_a_spool_that_cannot_be_written_says_so_when_closed(tmp_path: Path) -> None:
+    spool = Spool(tmp_path / "full.spool", NS)
+    spool.append(*samples()[0])
+
+    class FullDisk:
+        closed = False
+
+        def write(self, _data: bytes) -> None:
+            raise OSError(28, "No space left on device")
+
+        def close(self) -> None:
+            self.closed = True
+
+    real, spool._file = spool._file, FullDisk()
+    spool.append(*samples()[1])
+    spool.append(*samples()[2])  # not tried: nothing is kept after a failed write
+    real.close()
+    with pytest.raises(OSError, match=r"full\.spool: spooling stopped after 1 samples"):
+        spool.close()
+
+
+def test_record_says_a_leftover_spool_is_converted_by_hand(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / "bag"
+    spool_path(bag).write_bytes(b"")
+    assert main(["--out", str(bag)]) == 2
+    assert f"reactive-nav bag convert {spool_path(bag)}" in capsys.readouterr().err
+    assert not bag.exists()
