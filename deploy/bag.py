@@ -265,16 +265,12 @@ class SpoolReader:
                 log.warning("%s: the rest is lost", self.cut)
 
 
-def read_spool(path: Path) -> SpoolReader:
-    return SpoolReader(path)
-
-
 def convert_spool(spool: Path, bag: Path, compress: bool = True) -> tuple[BagWriter, str | None]:
     """The bag ``bag`` from the spool ``spool``, each sample written as if it had come live (one
     that cannot be is logged and left out, as live), and why the spool ended short (None: it
     was whole). The bag is written in ``bag.partial/`` and moved to ``bag`` once closed, so a
     conversion cut short leaves no half bag (and the next one starts again)."""
-    reader = read_spool(spool)
+    reader = SpoolReader(spool)
     partial = bag.with_name(bag.name + PARTIAL_SUFFIX)
     try:
         if bag.exists():
@@ -518,10 +514,10 @@ def info_main(argv: Sequence[str], command: str = "bag") -> int:
         print(f"reactive-nav {command} {args.verb}: {args.bag}: {exc}", file=sys.stderr)
         return 2
     print(writer.summary())
-    if cut is not None:  # as a killed recorder leaves it: said, and the spool kept
+    if cut is None:
+        args.bag.unlink()
+    else:  # as a killed recorder leaves it: said, and the spool kept
         print(f"reactive-nav {command} convert: {cut}; the spool is kept", file=sys.stderr)
-        return 0
-    args.bag.unlink()
     return 0
 
 

@@ -24,11 +24,11 @@ from deploy.bag import (
     BagWriter,
     Spool,
     SpoolError,
+    SpoolReader,
     convert_spool,
     info,
     info_main,
     main,
-    read_spool,
     spool_path,
     topic_of_channel,
 )
@@ -195,7 +195,7 @@ def spool(tmp_path: Path) -> Path:
 
 def test_a_spool_gives_back_its_samples_in_order(spool: Path) -> None:
     assert spool.name == "bag.spool"
-    reader = read_spool(spool)
+    reader = SpoolReader(spool)
     assert (reader.namespace, reader.run) == (NS, RUN)
     assert list(reader) == samples()
     assert reader.cut is None  # its end mark was read
@@ -224,7 +224,7 @@ def test_a_spool_cut_short_gives_the_samples_before_the_cut(tmp_path: Path) -> N
     cut = tmp_path / "cut.spool"
     data = spool.path.read_bytes()
     cut.write_bytes(data[: len(data) // 2])  # a recorder killed mid-write
-    reader = read_spool(cut)
+    reader = SpoolReader(cut)
     got = list(reader)
     assert 0 < len(got) < len(written)
     assert got == written[: len(got)]
@@ -235,16 +235,16 @@ def test_a_file_that_is_no_spool_is_named(tmp_path: Path) -> None:
     other = tmp_path / "other.spool"
     other.write_bytes(lz4.frame.compress(b"hello, world" * 4))
     with pytest.raises(SpoolError, match=r"other\.spool: not a reactive-nav spool"):
-        read_spool(other)
+        SpoolReader(other)
     truncated = tmp_path / "short.spool"
     truncated.write_bytes(lz4.frame.compress(SPOOL_MAGIC + b"\x10"))
     with pytest.raises(SpoolError, match=r"short\.spool: its header is unreadable"):
-        read_spool(truncated)
+        SpoolReader(truncated)
     header = b'{"run": null}'
     nameless = tmp_path / "nameless.spool"
     nameless.write_bytes(lz4.frame.compress(SPOOL_MAGIC + struct.pack("<I", len(header)) + header))
     with pytest.raises(SpoolError, match=r"nameless\.spool: its header has no namespace"):
-        read_spool(nameless)
+        SpoolReader(nameless)
 
 
 def test_bag_convert_writes_the_bag_and_removes_the_spool(
@@ -324,7 +324,7 @@ def test_a_spool_with_no_end_mark_was_cut_short(tmp_path: Path) -> None:
     killed = tmp_path / "at_the_kill.spool"
     killed.write_bytes(spool.path.read_bytes())
     spool.close()
-    reader = read_spool(killed)
+    reader = SpoolReader(killed)
     assert reader.namespace == NS and list(reader) == []
     assert reader.cut is not None and "no end mark" in reader.cut
 
