@@ -391,7 +391,7 @@ def run_fault(scenario: str, fault: Fault, out: Path) -> FaultResult:
     try:
         with zenoh.open(client_config(deployment.join)) as session:
             wake = threading.Event()
-            recorder = Recorder(session, namespace, on_change=wake.set)
+            recorder = Recorder(session, namespace, on_end=wake.set, end_s=timeout_s)
             puts = TokenPuts(session, namespace)
             target = supervise.ROUTER if fault.target == NETWORK else fault.target
             pid = _pid(run_dir, target)  # now: supervisorctl takes ~0.3 s to answer

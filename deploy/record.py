@@ -77,14 +77,25 @@ class Record:
 
 
 class Recorder:
-    """Subscribes, in the launcher's session, to what a run's record needs."""
+    """Subscribes, in the launcher's session, to what a run's record needs.
+
+    ``on_end`` is called (on a Zenoh thread) when a sample may have ended the run: the first
+    contact, the arrival, the target lost, and the first truth at or past ``end_s`` (the run's
+    time limit). Not on every sample: ~500 a sim second come in, and a watcher woken for each
+    took a tenth of a core from the pipeline. A watcher still polls for progress, for a
+    process that died and for a stall."""
 
     def __init__(
-        self, session: zenoh.Session, namespace: str, on_change: Callable[[], None] | None = None
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        on_end: Callable[[], None] | None = None,
+        end_s: float = math.inf,
     ) -> None:
         self.record = Record()
         self._lock = threading.Lock()
-        self._on_change = on_change or (lambda: None)
+        self._on_end = on_end or (lambda: None)
+        self._end_s = end_s
         handlers = {
             "truth": self._truth,
             "mix_status": self._status,
@@ -118,7 +129,6 @@ class Recorder:
                 return
             with self._lock:
                 handler(msg, wall)
-            self._on_change()
 
         return on_sample
 
@@ -129,12 +139,17 @@ class Recorder:
         x, y, yaw = msg.pose
         v, omega = msg.velocity
         t = msg.header.stamp.s
+        ending = (msg.contacts and not self.record.contacts) or (
+            t >= self._end_s > self.record.sim_time_s
+        )
         self.record.truth.append(
             (t, x, y, yaw, msg.head_pan, v, omega, msg.clearance_m, len(msg.contacts))
         )
         if msg.contacts:
             self.record.contacts.append((t, list(msg.contacts)))
         self.record.deadline_misses = msg.deadline_misses
+        if ending:
+            self._on_end()
 
     def _status(self, msg, wall: float) -> None:
         t = msg.header.stamp.s
@@ -143,8 +158,10 @@ class Recorder:
         )
         if msg.arrived and self.record.arrived_t is None:
             self.record.arrived_t = t
+            self._on_end()
         if msg.target_lost and self.record.target_lost_t is None:
             self.record.target_lost_t = t
+            self._on_end()
         self.record.scan_to_cmd_wall.setdefault(msg.scan_stamp_ns, wall)
         self.record.image_to_cmd_wall.setdefault(msg.image_stamp_ns, wall)
 

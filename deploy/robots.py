@@ -52,6 +52,7 @@ from deploy.launch import (
 )
 from deploy.record import Recorder, metrics, write_trace
 from deploy.run import (
+    WATCH_POLL_S,
     RunConfig,
     StopRequested,
     add_run_args,
@@ -190,7 +191,10 @@ def run_robots(
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, raise_interrupted) if in_main_thread else None
     with zenoh.open(joins) as session:
-        recorders = {n: Recorder(session, ns, on_change=wake.set) for n, ns in namespaces.items()}
+        recorders = {
+            n: Recorder(session, ns, on_end=wake.set, end_s=timeout_s)
+            for n, ns in namespaces.items()
+        }
         tokens = [
             session.liveliness().declare_token(liveliness_key(ns, RECORDER))
             for ns in namespaces.values()
@@ -297,7 +301,7 @@ def watch(
     progress; RuntimeError when a process dies or the sim stalls."""
     last_t, last_progress_wall, last_print = -1.0, time.monotonic(), 0.0
     while True:
-        wake.wait(0.5)
+        wake.wait(WATCH_POLL_S)
         wake.clear()
         if config.cancel is not None and config.cancel.is_set():
             raise StopRequested()

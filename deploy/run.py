@@ -77,6 +77,7 @@ ROS2_GATEWAY = "ros2_gateway"
 START_TIMEOUT_S = 60.0  # every service alive (imports, MuJoCo, EGL) on a loaded 2-core machine
 STALL_TIMEOUT_S = 30.0  # no sim progress for this long (wall): the run is an error
 PROGRESS_PERIOD_S = 1.0
+WATCH_POLL_S = 0.5  # between the recorder's end events, how often the watcher looks at the run
 # Realtime: the sim's pace (sim s per wall s) over the last PACE_WINDOW_S of wall time; below
 # PACE_WARN_BELOW the run says once that it falls behind.
 PACE_WINDOW_S = 5.0
@@ -280,7 +281,8 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
     previous = signal.signal(signal.SIGTERM, raise_interrupted) if in_main_thread else None
     joins = client_config(connect) if config.router else router_config(connect)
     with zenoh.open(joins) as session:
-        recorder = Recorder(session, config.namespace, on_change=wake.set)
+        timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
+        recorder = Recorder(session, config.namespace, on_end=wake.set, end_s=timeout_s)
         liveliness = Liveliness(session, config.namespace)
         token = session.liveliness().declare_token(liveliness_key(config.namespace, RECORDER))
         bag = Processes(config.out / "logs")
@@ -296,7 +298,6 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             raise_if_exited(processes)
             if missing:
                 raise RuntimeError(f"not alive after start: {', '.join(sorted(missing))}")
-            timeout_s = min(scenario.timeout_s, config.max_sim_s or scenario.timeout_s)
             outcome = watch(
                 recorder,
                 processes,
@@ -468,7 +469,7 @@ def watch(
     last_t, last_progress_wall, last_print = -1.0, time.monotonic(), 0.0
     pace = Pace()
     while True:
-        wake.wait(0.5)
+        wake.wait(WATCH_POLL_S)
         wake.clear()
         if cancel is not None and cancel.is_set():
             raise StopRequested()

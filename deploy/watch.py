@@ -86,7 +86,7 @@ def watch_run(connect: str, namespace: str, scenario_name: str, out: Path, progr
     failed: dict[str, int] = {}
     with zenoh.open(client_config(connect)) as session:
         wake = threading.Event()
-        recorder = Recorder(session, namespace, on_change=wake.set)
+        recorder = Recorder(session, namespace, on_end=wake.set, end_s=scenario.timeout_s)
         token = session.liveliness().declare_token(liveliness_key(namespace, RECORDER))
         print(f"{WATCHING} {namespace} at {connect}", flush=True)
         try:

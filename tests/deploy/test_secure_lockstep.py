@@ -82,8 +82,8 @@ def lockstep_run(root: Path, certs: Path | None) -> tuple[Record, int]:
                 viewer = zenoh.open(conf)
                 hostile = Hostile(viewer, namespace)
             wake = threading.Event()
-            recorder = Recorder(session, namespace, on_change=wake.set)
             timeout_s = load_scenario(scenario_file).timeout_s
+            recorder = Recorder(session, namespace, on_end=wake.set, end_s=timeout_s)
             while outcome_of(recorder.snapshot(), timeout_s) is None:
                 wake.wait(WAKE_S)
                 wake.clear()
