@@ -81,9 +81,9 @@ class Recorder:
 
     ``on_end`` is called (on a Zenoh thread) when a sample may have ended the run: the first
     contact, the arrival, the target lost, and the first truth at or past ``end_s`` (the run's
-    time limit). Not on every sample: ~500 a sim second come in, and a watcher woken for each
-    took a tenth of a core from the pipeline. A watcher still polls for progress, for a
-    process that died and for a stall."""
+    time limit). Not on every sample: ~500 come in a sim second, and a watcher woken for each
+    kept the launcher's main thread busy (~4 % of a core here). A watcher still polls for
+    progress, for a process that died and for a stall."""
 
     def __init__(
         self,
@@ -139,9 +139,8 @@ class Recorder:
         x, y, yaw = msg.pose
         v, omega = msg.velocity
         t = msg.header.stamp.s
-        ending = (msg.contacts and not self.record.contacts) or (
-            t >= self._end_s > self.record.sim_time_s
-        )
+        first_contact = bool(msg.contacts) and not self.record.contacts
+        ending = first_contact or t >= self._end_s > self.record.sim_time_s
         self.record.truth.append(
             (t, x, y, yaw, msg.head_pan, v, omega, msg.clearance_m, len(msg.contacts))
         )
