@@ -98,9 +98,11 @@ TOPICS: dict[str, Topic] = _topics(
     ),
     Topic("nb_obst", "spiral/nbObst", Int32, "15 Hz: each scan"),
     # the obstacle picture the controllers judge by: the laser's ranges, with the depth scan's
-    # nearer returns where the default profile fuses them (the laser's alone otherwise)
+    # and the tops over the legs' nearer returns where the default profile fuses them (the
+    # laser's alone otherwise)
     Topic("scan_fused", "scan_fused", LaserScan, "15 Hz: each scan"),
     Topic("viz_depth", "viz/depth", PointCloud, "15 Hz: each scan, with depth fusion"),
+    Topic("viz_leg_tops", "viz/leg_tops", PointCloud, "15 Hz: each scan, with leg tops"),
     Topic("viz_obstacle", "viz/obstacle", PointCloud, "15 Hz: each scan"),
     Topic("viz_oc", "viz/oc", Marker, "15 Hz: each scan"),
     Topic("viz_ob", "viz/ob", Marker, "15 Hz: each scan"),
@@ -130,6 +132,7 @@ PUBLISHED_BY: dict[str, tuple[str, ...]] = {
         "nb_obst",
         "scan_fused",
         "viz_depth",
+        "viz_leg_tops",
         "viz_obstacle",
         "viz_oc",
         "viz_ob",

@@ -51,7 +51,7 @@ from services.detector.detection import (
 from services.ibvs.law import PARAMS_FILE as IBVS_FILE
 from services.ibvs.law import IbvsParams, ibvs_command
 from services.laser_processing.bench import bench as bench_laser
-from services.laser_processing.depth import DepthMemory, fold_depth, fused_ranges
+from services.laser_processing.depth import PointMemory, fold_depth, fused_ranges
 from services.laser_processing.processing import load_params as load_laser_params
 from services.mixer.compose import step
 from services.mixer.model import PARAMS_FILE as MIXER_FILE
@@ -120,7 +120,7 @@ def bench_depth_scan() -> dict[str, float]:
     wheels = Odometry(0.0, 0.0)
 
     def frame() -> None:
-        _, points = fold_depth(DepthMemory(), depth, 0.0, 0.0, wheels, robot, laser)
+        _, points = fold_depth(PointMemory(), depth, 0.0, 0.0, wheels, robot, laser)
         fused_ranges(scan.ranges, points, robot, scan.range_max)
 
     return timed(frame, DEPTH_CALLS)

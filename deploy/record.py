@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 OUTCOMES = ("arrived", "collision", "timeout", "target_lost", "error")
 RETURN_CELL_M = 0.05  # the record's obstacle returns, one per world cell this wide
-RETURN_TOPICS = {"viz_obstacle": "laser", "viz_depth": "depth"}
+RETURN_TOPICS = {"viz_obstacle": "laser", "viz_depth": "depth", "viz_leg_tops": "leg tops"}
 # Stage latencies from the propagated stamps: the first arrival of a message stamped t, less
 # the arrival of the tick's clock (published with the sensors of tick t).
 STAGE_TOPICS = {
@@ -57,9 +57,10 @@ class Record:
     image_stamps: set[int] = field(default_factory=set)
     dropped: int = 0
     # obstacle returns seen, by source ("laser": the nearest obstacle's, "depth": the head
-    # camera's), as world cells RETURN_CELL_M wide, placed with the truth pose of their time
+    # camera's, "leg tops": the tops laser processing put over legs), as world cells
+    # RETURN_CELL_M wide, placed with the truth pose of their time
     returns: dict[str, set[tuple[int, int]]] = field(
-        default_factory=lambda: {"laser": set(), "depth": set()}
+        default_factory=lambda: {source: set() for source in RETURN_TOPICS.values()}
     )
     first_truth_wall: float | None = None
     last_truth_wall: float | None = None

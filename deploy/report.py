@@ -31,7 +31,11 @@ CONTROLLER_COLOURS = {  # every MixerOutput.controller: a path segment left out 
     "stop": "tab:gray",
 }
 OBSTACLE_COLOUR = "#8c6d4f"
-RETURN_COLOURS = {"laser": "0.35", "depth": "tab:cyan"}  # the record's returns, by source
+RETURN_COLOURS = {
+    "laser": "0.35",
+    "depth": "tab:cyan",
+    "leg tops": "tab:olive",
+}  # the record's returns, by source
 HEADING_EVERY_S = 2.0  # an arrow of the base's heading along the path this often
 HEADING_ARROW_M = 0.3
 MAP_MIN_SPAN_M = 3.0

@@ -114,9 +114,10 @@ def fuse(laser_ranges: np.ndarray, depth_ranges: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class DepthMemory:
-    """Depth returns kept in the robot frame as the base moves: ``points`` (N, 2, m) carried by
-    the wheels' odometry, each with the time it was seen (``seen_s``), up to a bound."""
+class PointMemory:
+    """Returns kept in the robot frame as the base moves (the depth's, and the leg tops' of
+    leg_tops.py): ``points`` (N, 2, m) carried by the wheels' odometry, each with the time it
+    was seen (``seen_s``), up to a bound."""
 
     points: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     seen_s: np.ndarray = field(default_factory=lambda: np.empty(0))
@@ -146,16 +147,16 @@ def thin(points: np.ndarray, seen_s: np.ndarray, cell_m: float) -> tuple[np.ndar
     return points[keep], seen_s[keep]
 
 
-def move_memory(memory: DepthMemory, odometry: Odometry | None, robot: Robot) -> DepthMemory:
+def move_memory(memory: PointMemory, odometry: Odometry | None, robot: Robot) -> PointMemory:
     """``memory`` carried to the wheel angles ``odometry`` (unchanged without a reading)."""
     if odometry is None or memory.odometry is None or len(memory.points) == 0:
-        return DepthMemory(memory.points, memory.seen_s, odometry or memory.odometry)
+        return PointMemory(memory.points, memory.seen_s, odometry or memory.odometry)
     forward, turn = base_motion(memory.odometry, odometry, robot)
-    return DepthMemory(carry(memory.points, forward, turn), memory.seen_s, odometry)
+    return PointMemory(carry(memory.points, forward, turn), memory.seen_s, odometry)
 
 
 def remember(
-    memory: DepthMemory,
+    memory: PointMemory,
     seen: np.ndarray,
     t_s: float,
     odometry: Odometry | None,
@@ -163,7 +164,7 @@ def remember(
     memory_s: float,
     cell_m: float,
     max_points: int,
-) -> DepthMemory:
+) -> PointMemory:
     """``memory`` carried to ``odometry``, with ``seen`` (N, 2, the current frame) added at
     ``t_s`` (s), points older than ``memory_s`` forgotten, one per ``cell_m`` kept, and at most
     ``max_points`` (the newest). The points stay newest first (``t_s`` is the latest time)."""
@@ -172,23 +173,23 @@ def remember(
     seen_s = np.concatenate([np.full(len(seen), t_s), moved.seen_s])
     fresh = seen_s > t_s - memory_s
     points, seen_s = thin(points[fresh], seen_s[fresh], cell_m)
-    return DepthMemory(points[:max_points], seen_s[:max_points], moved.odometry)
+    return PointMemory(points[:max_points], seen_s[:max_points], moved.odometry)
 
 
-def recall_points(memory: DepthMemory, t_s: float, memory_s: float) -> np.ndarray:
+def recall_points(memory: PointMemory, t_s: float, memory_s: float) -> np.ndarray:
     """The remembered points (N, 2) not older than ``memory_s`` at ``t_s``."""
     return memory.points[memory.seen_s > t_s - memory_s]
 
 
 def fold_depth(
-    memory: DepthMemory,
+    memory: PointMemory,
     depth_m: np.ndarray | None,
     pan_rad: float,
     t_s: float,
     odometry: Odometry | None,
     robot: Robot,
     p: LaserParams,
-) -> tuple[DepthMemory, np.ndarray]:
+) -> tuple[PointMemory, np.ndarray]:
     """One scan's step of the depth fusion: ``memory`` carried to ``odometry`` with the returns
     of ``depth_m`` (None: no new image) added at ``t_s``, and the returns (N, 2) in use now."""
     seen = np.empty((0, 2))

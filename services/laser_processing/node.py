@@ -27,7 +27,8 @@ from common.messages import (
 from common.node import Node, Service, run_service
 from common.odometry import Odometry
 from common.robot import load_robot
-from services.laser_processing.depth import DepthMemory, fold_depth, fused_ranges
+from services.laser_processing.depth import PointMemory, fold_depth, fused_ranges
+from services.laser_processing.leg_tops import fold_leg_tops
 from services.laser_processing.memory import ObstacleMemory, recall
 from services.laser_processing.processing import (
     PARAMS_FILE,
@@ -55,6 +56,11 @@ def marker(header: Header, name: str, point: tuple[float, float] | None) -> Mark
     )
 
 
+def cloud(header: Header, points: np.ndarray) -> PointCloud:
+    """Points (N, 2) of the base frame on the floor, stamped as the scan they came with."""
+    return PointCloud(Header(header.stamp, FRAME), np.column_stack([points, np.zeros(len(points))]))
+
+
 def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     robot = load_robot()
     margin_rad = math.radians(params.memory_fov_margin_deg)
@@ -63,12 +69,14 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     viz = {name: node.publisher(f"viz_{name}") for name in ("obstacle", *MARKER_COLOURS)}
     fused_out = node.publisher("scan_fused")
     depth_out = node.publisher("viz_depth") if params.depth_fusion else None
+    leg_tops_out = node.publisher("viz_leg_tops") if params.leg_tops else None
     latest: list[LaserScan] = []
     wheels: list[Odometry] = []
     pan: list[float] = []
     depth_image: list[Image] = []  # the latest depth image, not yet folded into memory
     memory = [ObstacleMemory()]
-    depth_memory = [DepthMemory()]
+    depth_memory = [PointMemory()]
+    leg_memory = [PointMemory()]
 
     def store(scan: LaserScan) -> None:
         if blinded(scan.ranges, params):  # dropped and counted: the controllers' inputs go stale
@@ -91,10 +99,8 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
             raise ValueError(f"expected {Image.DEPTH_ENCODING} depth, got {msg.encoding!r}")
         depth_image[:] = [msg]
 
-    def fused(scan: LaserScan) -> LaserScan:
-        """The scan with the depth returns (with memory) fused in: what the rest judges by."""
-        if depth_out is None:
-            return scan
+    def depth_returns(scan: LaserScan) -> np.ndarray:
+        """The depth returns in use at this scan (with their memory), published for the view."""
         image = depth_image.pop().to_array() if depth_image else None
         depth_memory[0], points = fold_depth(
             depth_memory[0],
@@ -105,12 +111,29 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
             robot,
             params,
         )
-        depth_out.put(
-            PointCloud(
-                Header(scan.header.stamp, FRAME), np.column_stack([points, np.zeros(len(points))])
+        depth_out.put(cloud(scan.header, points))
+        return points
+
+    def fused(scan: LaserScan) -> LaserScan:
+        """The scan with the depth returns (with memory) and the tops over its legs fused in:
+        what the rest judges by."""
+        extra = [depth_returns(scan)] if depth_out is not None else []
+        if leg_tops_out is not None:
+            leg_memory[0], now, remembered = fold_leg_tops(
+                leg_memory[0],
+                scan.ranges,
+                scan.angle_min,
+                scan.angle_increment,
+                scan.header.stamp.s,
+                wheels[0] if wheels else None,
+                robot,
+                params,
             )
-        )
-        ranges = fused_ranges(scan.ranges, points, robot, scan.range_max)
+            leg_tops_out.put(cloud(scan.header, remembered))
+            extra += [now, remembered]
+        if not extra:
+            return scan
+        ranges = fused_ranges(scan.ranges, np.concatenate(extra), robot, scan.range_max)
         return scan if ranges is scan.ranges else dataclasses.replace(scan, ranges=ranges)
 
     def process() -> None:
@@ -138,8 +161,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         center_out.put(Float32MultiArray(scan.header, [d, theta]))
         count_out.put(Int32(scan.header, count))
         header = Header(scan.header.stamp, FRAME)
-        points = np.column_stack([found.obstacle_points, np.zeros(len(found.obstacle_points))])
-        viz["obstacle"].put(PointCloud(header, points))
+        viz["obstacle"].put(cloud(scan.header, found.obstacle_points))
         shown = (*found.points[:3], os_point)
         for name, point in zip(MARKER_COLOURS, shown, strict=True):
             viz[name].put(marker(header, name, point))
@@ -151,7 +173,8 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         pan.clear()
         depth_image.clear()
         memory[0] = ObstacleMemory()
-        depth_memory[0] = DepthMemory()
+        depth_memory[0] = PointMemory()
+        leg_memory[0] = PointMemory()
 
     node.on_new_episode(new_episode)
     node.on("scan", store)

@@ -56,6 +56,7 @@ from common import params
 from common.params import (
     Degrees,
     NonNegative,
+    NonNegativeInt,
     OneOf,
     ParamError,
     Positive,
@@ -102,6 +103,15 @@ class LaserParams:
     depth_memory_s: NonNegative
     depth_memory_cell_m: Positive
     depth_memory_max_points: PositiveInt
+    leg_tops: bool
+    leg_max_width_m: Positive
+    leg_dropout_beams: NonNegativeInt
+    leg_link_m: Positive
+    leg_top_margin_m: NonNegative
+    leg_top_step_m: Positive
+    leg_top_memory_s: NonNegative
+    leg_top_memory_cell_m: Positive
+    leg_top_memory_max_points: PositiveInt
 
     def check(self) -> None:
         if not self.range_min_valid_m < self.range_max_valid_m:
@@ -232,7 +242,7 @@ def cluster_labels(
     return labels
 
 
-def _segment_starts(labels: np.ndarray) -> np.ndarray:
+def segment_starts(labels: np.ndarray) -> np.ndarray:
     """Index of the first point of each run of equal labels."""
     starts = np.empty(labels.size, dtype=bool)
     starts[0] = True
@@ -305,7 +315,7 @@ def merge_clusters(
     consecutive points: distances are computed only between runs of different clusters whose
     boxes come within the distance, so the cost is that of the clusters' borders, not of the
     scan (the walls of a room, one cluster around the robot, have a box holding everything)."""
-    starts = _segment_starts(labels)
+    starts = segment_starts(labels)
     k = starts.size
     if k == 1:
         return labels, 1

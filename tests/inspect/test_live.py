@@ -44,6 +44,7 @@ PUBLISHES = {
     "sim": {"scan", "image", "joint_states", "clock", "truth"},
     "detector": {"vf", "tag"},
     "laser_processing": {"spiral_center", "nb_obst", "viz_obstacle", "scan_fused", "viz_depth"}
+    | {"viz_leg_tops"}
     | {"viz_oc", "viz_ob", "viz_op", "viz_os"},
     "spiral": {"spiral_cmd"},
     "ibvs": {"ibvs_cmd"},

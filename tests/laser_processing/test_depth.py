@@ -13,8 +13,8 @@ from common.odometry import Odometry
 from common.robot import load_robot
 from services.laser_processing.depth import (
     CameraMount,
-    DepthMemory,
     LaserGeometry,
+    PointMemory,
     depth_points,
     fuse,
     recall_points,
@@ -159,7 +159,7 @@ def wheels_after_turn(turn_rad: float) -> Odometry:
 
 def test_memory_carries_a_point_through_a_turn_and_forgets_it():
     memory = remember(
-        DepthMemory(), np.array([[2.0, 0.0]]), 0.0, Odometry(0, 0), ROBOT, 3.0, 0.05, 100
+        PointMemory(), np.array([[2.0, 0.0]]), 0.0, Odometry(0, 0), ROBOT, 3.0, 0.05, 100
     )
     turned = remember(
         memory, np.empty((0, 2)), 1.0, wheels_after_turn(math.pi / 2), ROBOT, 3.0, 0.05, 100
@@ -174,7 +174,7 @@ def test_memory_carries_a_point_through_a_turn_and_forgets_it():
 
 def test_memory_is_bounded_and_thinned():
     rng = np.random.default_rng(0)
-    memory = DepthMemory()
+    memory = PointMemory()
     for i in range(20):
         seen = rng.uniform(-3.0, 3.0, (5000, 2))
         memory = remember(memory, seen, 0.1 * i, Odometry(0, 0), ROBOT, 3.0, 0.05, 4000)

@@ -39,14 +39,15 @@ def test_thesis_profile_is_spec_3_1_exactly():
     """docs/design.md#laser-processing defines O_b as the local barycentre; the thesis
     profile is its laws and parameters exactly: the default profile differs only by its
     remedies, a merge distance wide enough to make one obstacle of a table's legs, a memory
-    of O_s out of view and the depth fusion."""
-    remedies = {"merge_distance_m", "memory_s", "depth_fusion"}
+    of O_s out of view, the depth fusion and the tops over legs."""
+    remedies = {"merge_distance_m", "memory_s", "depth_fusion", "leg_tops"}
     with PARAMS_FILE.open("rb") as f:
         assert set(tomllib.load(f)["profile"]["thesis"]) == remedies
     thesis, default = load_params(profile="thesis"), load_params()
     assert replace(default, **{k: getattr(thesis, k) for k in remedies}) == thesis
     assert thesis.memory_s == 0
     assert not thesis.depth_fusion
+    assert not thesis.leg_tops
     assert default.merge_distance_m > 1.5  # a 1.6 m table's legs are 1.5 m apart
 
 
