@@ -52,6 +52,7 @@ from services.ibvs.law import PARAMS_FILE as IBVS_FILE
 from services.ibvs.law import IbvsParams, ibvs_command
 from services.laser_processing.bench import bench as bench_laser
 from services.laser_processing.depth import PointMemory, fold_depth, fused_ranges
+from services.laser_processing.leg_tops import fold_leg_tops
 from services.laser_processing.processing import load_params as load_laser_params
 from services.mixer.compose import step
 from services.mixer.model import PARAMS_FILE as MIXER_FILE
@@ -78,6 +79,7 @@ TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the 
     "laser_worst_case_ms": "< 67 (the scan period) median",
     "laser_seed_ratio": ">= 50",
     "depth_scan_ms": "<= 2 median (issue 19)",
+    "leg_tops_ms": "<= 2 median (as the depth scan)",
     "detector_ms": "<= 5 median",
     "scan_to_cmd_ms": "<= 5 p99 (issue 12)",
     "image_to_cmd_ms": "<= 10 p99",
@@ -122,6 +124,25 @@ def bench_depth_scan() -> dict[str, float]:
     def frame() -> None:
         _, points = fold_depth(PointMemory(), depth, 0.0, 0.0, wheels, robot, laser)
         fused_ranges(scan.ranges, points, robot, scan.range_max)
+
+    return timed(frame, DEPTH_CALLS)
+
+
+def bench_leg_tops() -> dict[str, float]:
+    """laser processing's leg tops on the sim's scan of the catalogue ``table`` from its start
+    (four legs in view): the posts, their pairs' edges, the memory (carried and thinned, in
+    steady state: already holding this scan's edges) and the fusion with the scan."""
+    robot = load_robot()
+    laser = load_laser_params()
+    with Simulation(load_scenario(DEPTH_SCENE), robot, load_sim_params(), camera=False) as sim:
+        scan = sim.sample().scan
+    wheels = Odometry(0.0, 0.0)
+    args = (scan.ranges, scan.angle_min, scan.angle_increment)
+    memory, _, _ = fold_leg_tops(PointMemory(), *args, 0.0, wheels, robot, laser)
+
+    def frame() -> None:
+        _, now, remembered = fold_leg_tops(memory, *args, 0.0, wheels, robot, laser)
+        fused_ranges(scan.ranges, np.concatenate([now, remembered]), robot, scan.range_max)
 
     return timed(frame, DEPTH_CALLS)
 
@@ -443,6 +464,7 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
     figures: dict[str, Any] = {}
     figures.update(bench_laser())
     figures["depth_scan_ms"] = bench_depth_scan()
+    figures["leg_tops_ms"] = bench_leg_tops()
     detector = bench_detector()
     figures["detector_ms"] = detector["tracking"]
     figures["detector_full_frame_ms"] = detector["full_frame"]

@@ -1,10 +1,10 @@
 """Table tops from their legs: what the laser, 0.10 m above the floor, shows of a table or a
 chair is its legs, thin posts standing clear of what lies behind them; the top (or the seat)
-spans them. So between each two posts near enough to hold up one top, that top's edge (the
-pair's hull grown by the overhang) is added to the scan as returns, as the depth scan's are
-(depth.py), and the spiral centre, the guard and the way checks treat the top as solid. It
-answers a table the camera never saw (the head looks at the tag; the depth's minimum range is
-0.8 m). A remedy of the default profile; pure numpy, no I/O.
+spans them. So between each two posts near enough to hold up one top, that top's edge (what
+lies within the overhang of the segment between them) is added to the scan as returns, as the
+depth scan's are (depth.py), and the spiral centre, the guard and the way checks treat the top
+as solid. It answers a table the camera never saw (the head looks at the tag; the depth's
+minimum range is 0.8 m). A remedy of the default profile; pure numpy, no I/O.
 
 Frames: the robot frame (x forward, y left, m) with the laser ``laser_x_m`` ahead of the centre,
 as processing.py.
@@ -79,61 +79,41 @@ def isolated_posts(
     ]
 
 
-def post_pairs(posts: list[np.ndarray], link_m: float) -> list[np.ndarray]:
-    """The points of each pair of posts whose centres lie within ``link_m``: the legs along
-    one edge of a top (or of pieces that stand too close to pass between). Pairs, not groups:
-    a room's furniture chains into one group across metres, and one hull of it would fill
-    the room."""
+def post_pairs(
+    posts: list[np.ndarray], link_m: float
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Each pair of posts whose centres (their points' mean) lie within ``link_m``, as the two
+    centres (2,) and the larger half-width: the legs along one edge of a top (or of pieces
+    that stand too close to pass between). Pairs, not groups: a room's furniture chains into
+    one group across metres, and one hull of it would fill the room."""
     if len(posts) < 2:
         return []
     centres = np.array([points.mean(axis=0) for points in posts])
+    half = np.array([np.ptp(points, axis=0).max() / 2 for points in posts])
     gap = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
     near_i, near_j = np.triu(gap <= link_m, k=1).nonzero()
-    return [np.concatenate([posts[i], posts[j]]) for i, j in zip(near_i, near_j, strict=True)]
+    return [
+        (centres[i], centres[j], float(max(half[i], half[j])))
+        for i, j in zip(near_i, near_j, strict=True)
+    ]
 
 
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """The vertices (k, 2) of the convex hull of ``points`` (n, 2), anticlockwise, collinear
-    points left out (Andrew's monotone chain); two vertices for points on one line."""
-    unique = np.unique(points, axis=0)  # sorted by x, then y
-    if len(unique) < 3:
-        return unique
-
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    def chain(ordered: np.ndarray) -> list[np.ndarray]:
-        kept: list[np.ndarray] = []
-        for point in ordered:
-            while len(kept) >= 2 and cross(kept[-2], kept[-1], point) <= 0:
-                kept.pop()
-            kept.append(point)
-        return kept
-
-    lower, upper = chain(unique), chain(unique[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def grown_outline(hull: np.ndarray, margin_m: float, step_m: float) -> np.ndarray:
-    """Points (n, 2) at most ``step_m`` apart, in order round the outline of the anticlockwise
-    ``hull`` grown by ``margin_m`` (its Minkowski sum with a disc): at each vertex an arc
-    between its edges' normals, then the edge leaving it moved out along its normal. Two
-    vertices give a stadium."""
-    if len(hull) < 2:
-        return np.empty((0, 2))
-    edges = np.roll(hull, -1, axis=0) - hull
-    lengths = np.hypot(edges[:, 0], edges[:, 1])
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]  # outward
-    headings = np.arctan2(normals[:, 1], normals[:, 0])
-    pieces = []
-    for i, vertex in enumerate(hull):
-        arriving, leaving = headings[i - 1], headings[i]
-        turn = (leaving - arriving) % (2 * math.pi)
-        angles = arriving + np.linspace(0.0, turn, math.ceil(turn * margin_m / step_m) + 1)
-        pieces.append(vertex + margin_m * np.column_stack([np.cos(angles), np.sin(angles)]))
-        t = np.arange(0.0, lengths[i], step_m)[:, None] / lengths[i]
-        pieces.append(vertex + t * edges[i] + margin_m * normals[i])
-    return np.concatenate(pieces)
+def edge_outline(a: np.ndarray, b: np.ndarray, radius_m: float, step_m: float) -> np.ndarray:
+    """Points (n, 2) at most ``step_m`` apart, in order round the stadium of ``radius_m`` about
+    the segment a–b (the set of points within ``radius_m`` of it): one side, the arc round b,
+    the other side back, the arc round a."""
+    d = b - a
+    length = float(np.hypot(*d))
+    u = d / length
+    normal = np.array([u[1], -u[0]])  # u turned a quarter clockwise
+    t = np.arange(0.0, length, step_m)[:, None]
+    arc = np.linspace(0.0, math.pi, math.ceil(math.pi * radius_m / step_m) + 1)[:, None]
+    base = math.atan2(normal[1], normal[0])
+    round_b = b + radius_m * np.hstack([np.cos(base + arc), np.sin(base + arc)])
+    round_a = a + radius_m * np.hstack([np.cos(base + math.pi + arc), np.sin(base + math.pi + arc)])
+    return np.vstack(
+        [a + t * u + radius_m * normal, round_b, b - t * u - radius_m * normal, round_a]
+    )
 
 
 def leg_top_points(
@@ -144,37 +124,31 @@ def leg_top_points(
     footprint_radius_m: float,
     p: LaserParams,
 ) -> np.ndarray:
-    """The returns (n, 2, robot frame) of the tops' edges over the scan's pairs of posts: each
-    pair's hull grown by ``leg_top_margin_m``, sampled every ``leg_top_step_m`` or finer, so
-    that no beam passes between two returns (half a beam's spacing at the outline's nearest).
-    The four legs of a table seen make its outline; the top's inside is behind it. An edge
-    that reaches into the robot's footprint is left out: the robot cannot stand under a top
-    as high as it is tall, so such posts are of different pieces, with the robot between."""
+    """The returns (n, 2, robot frame) of the tops' edges over the scan's pairs of posts: the
+    stadium about each pair's centres whose radius is the posts' half-width plus
+    ``leg_top_margin_m``, sampled every ``leg_top_step_m`` or finer, so that no beam passes
+    between two returns (half a beam's spacing at the outline's nearest). The four legs of a
+    table seen make its outline; the top's inside is behind it. An edge that reaches into the
+    robot's footprint is left out: the robot cannot stand under a top as high as it is tall,
+    so such posts are of different pieces, with the robot between."""
     posts = isolated_posts(ranges, angle_min, angle_increment, laser_x_m, p)
     outlines = []
-    for points in post_pairs(posts, p.leg_link_m):
-        hull = convex_hull(points)
-        if _reaches(hull, footprint_radius_m + p.leg_top_margin_m):
+    for a, b, half in post_pairs(posts, p.leg_link_m):
+        radius = half + p.leg_top_margin_m
+        if _distance_to_segment(np.zeros(2), a, b) < footprint_radius_m + radius:
             continue
-        nearest = np.hypot(points[:, 0] - laser_x_m, points[:, 1]).min() - p.leg_top_margin_m
+        laser = np.array([laser_x_m, 0.0])
+        nearest = _distance_to_segment(laser, a, b) - radius
         step = min(p.leg_top_step_m, max(nearest, footprint_radius_m) * angle_increment / 2)
-        outlines.append(grown_outline(hull, p.leg_top_margin_m, step))
+        outlines.append(edge_outline(a, b, radius, step))
     return np.concatenate(outlines) if outlines else np.empty((0, 2))
 
 
-def _reaches(hull: np.ndarray, distance_m: float) -> bool:
-    """Whether the convex polygon (or segment) ``hull`` comes within ``distance_m`` of the
-    origin, the robot's centre: inside it, or near one of its edges."""
-    if len(hull) >= 3:
-        edges = np.roll(hull, -1, axis=0) - hull
-        inside = edges[:, 0] * -hull[:, 1] - edges[:, 1] * -hull[:, 0] >= 0  # left of each edge
-        if bool(inside.all()):
-            return True
-    a, b = hull, np.roll(hull, -1, axis=0)
-    ab = b - a
-    t = np.clip(-(a * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-12), 0.0, 1.0)
-    nearest = a + t[:, None] * ab
-    return bool(np.hypot(nearest[:, 0], nearest[:, 1]).min() < distance_m)
+def _distance_to_segment(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance (m) from ``point`` to the segment a–b."""
+    d = b - a
+    t = min(max(float(np.dot(point - a, d) / np.dot(d, d)), 0.0), 1.0)
+    return float(np.hypot(*(a + t * d - point)))
 
 
 def fold_leg_tops(

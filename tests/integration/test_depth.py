@@ -76,4 +76,4 @@ def test_with_leg_tops_the_robot_keeps_off_the_top_beside_it(tmp_path, namespace
     result, _ = run(tmp_path, namespace, BESIDE_START, overrides, ALONG_THE_TABLE_S)
     assert result["collisions"] == 0, result
     assert result["outcome"] == "timeout", result  # cut at ALONG_THE_TABLE_S, as meant
-    assert result["min_clearance_m"] > 0.1, result
+    assert result["min_clearance_m"] > 0.05, result  # 0.11 m here

@@ -12,8 +12,7 @@ import pytest
 from common.robot import load_robot
 from services.laser_processing.depth import LaserGeometry, virtual_scan
 from services.laser_processing.leg_tops import (
-    convex_hull,
-    grown_outline,
+    edge_outline,
     isolated_posts,
     leg_top_points,
     post_pairs,
@@ -42,6 +41,9 @@ def cast(circles: list[tuple[float, float, float]], wall_x_m: float = WALL_X_M) 
             t = -b - np.sqrt(disc)
         ranges = np.where((disc >= 0) & (t > 0), np.minimum(ranges, t), ranges)
     return ranges
+
+
+LEG_RADIUS_M = 0.03  # the rooms' thickest table legs
 
 
 def table_legs(
@@ -92,8 +94,18 @@ def test_the_returns_stand_at_the_tops_edge_and_never_beyond(yaw: float) -> None
     assert seen.sum() > 50
     # every beam that meets the top meets a return no further than the top's edge ...
     assert np.all(virtual[seen] <= top[seen] + EDGE_TOLERANCE_M)
-    # ... and not far short of it: the margin over the legs' outer faces and the overhang
-    assert np.all(virtual[seen] >= top[seen] - P.leg_top_margin_m - EDGE_TOLERANCE_M)
+    # ... and not far short of it: within the margin and a leg's width of the top's outline
+    hits = np.column_stack([LASER.x_m + virtual * np.cos(ANGLES), virtual * np.sin(ANGLES)])
+    gap = np.array([_distance_to_outline(point, corners) for point in hits[seen]])
+    assert np.all(gap <= P.leg_top_margin_m + 2 * LEG_RADIUS_M + EDGE_TOLERANCE_M)
+
+
+def _distance_to_outline(point: np.ndarray, corners: np.ndarray) -> float:
+    best = math.inf
+    for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+        t = np.clip(np.dot(point - a, b - a) / np.dot(b - a, b - a), 0, 1)
+        best = min(best, float(np.linalg.norm(a + t * (b - a) - point)))
+    return best
 
 
 def test_cylinders_and_walls_are_no_posts() -> None:
@@ -136,7 +148,7 @@ def test_a_row_of_pieces_makes_edges_not_one_hull() -> None:
     points = leg_top_points(
         ranges, LASER.angle_min, LASER.angle_increment, LASER.x_m, ROBOT.footprint_radius_m, P
     )
-    assert np.all(np.abs(points[:, 0] - 2.0) <= 0.02 + P.leg_top_margin_m + 1e-9)
+    assert np.all(np.abs(points[:, 0] - 2.0) <= 2 * 0.02 + P.leg_top_margin_m)
 
 
 def test_posts_either_side_of_the_robot_are_left_alone() -> None:
@@ -150,30 +162,15 @@ def test_posts_either_side_of_the_robot_are_left_alone() -> None:
     assert points.size == 0
 
 
-def test_convex_hull_anticlockwise_without_inner_or_collinear_points() -> None:
-    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.5, 0.0]], float)
-    hull = convex_hull(square)
-    assert sorted(map(tuple, hull.tolist())) == [(0, 0), (0, 1), (1, 0), (1, 1)]
-    x, y = hull[:, 0], hull[:, 1]
-    assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) == pytest.approx(1.0)
-    line = np.array([[0, 0], [1, 1], [2, 2]], float)
-    assert convex_hull(line).tolist() == [[0, 0], [2, 2]]
-
-
-@pytest.mark.parametrize(
-    "hull",
-    [np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), np.array([[0, 0], [1, 0]], float)],
-    ids=["square", "segment"],
-)
-def test_grown_outline_lies_at_the_margin_all_round(hull: np.ndarray) -> None:
-    margin, step = 0.1, 0.01
-    outline = grown_outline(hull, margin, step)
-    a, b = hull, np.roll(hull, -1, axis=0)
-    ab = b - a
-    rel = outline[:, None, :] - a[None]
-    t = np.clip((rel * ab).sum(-1) / (ab * ab).sum(-1), 0, 1)
-    distance = np.linalg.norm(rel - t[..., None] * ab, axis=-1).min(axis=1)
-    np.testing.assert_allclose(distance, margin, atol=1e-9)
+@pytest.mark.parametrize("b", [(1.0, 0.0), (0.3, -1.2)])
+def test_edge_outline_lies_at_the_radius_all_round(b: tuple[float, float]) -> None:
+    a, b_ = np.array([0.2, 0.5]), np.array(b)
+    radius, step = 0.12, 0.01
+    outline = edge_outline(a, b_, radius, step)
+    ab = b_ - a
+    t = np.clip(((outline - a) @ ab) / (ab @ ab), 0, 1)
+    distance = np.linalg.norm(outline - (a + t[:, None] * ab), axis=1)
+    np.testing.assert_allclose(distance, radius, atol=1e-9)
     hops = np.linalg.norm(np.diff(np.vstack([outline, outline[:1]]), axis=0), axis=1)
     assert hops.max() <= step + 1e-9  # in order, closed: no side of it left open
 
