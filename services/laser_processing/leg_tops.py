@@ -132,12 +132,12 @@ def leg_top_points(
     robot's footprint is left out: the robot cannot stand under a top as high as it is tall,
     so such posts are of different pieces, with the robot between."""
     posts = isolated_posts(ranges, angle_min, angle_increment, laser_x_m, p)
+    centre, laser = np.zeros(2), np.array([laser_x_m, 0.0])
     outlines = []
     for a, b, half in post_pairs(posts, p.leg_link_m):
         radius = half + p.leg_top_margin_m
-        if _distance_to_segment(np.zeros(2), a, b) < footprint_radius_m + radius:
+        if _distance_to_segment(centre, a, b) < footprint_radius_m + radius:
             continue
-        laser = np.array([laser_x_m, 0.0])
         nearest = _distance_to_segment(laser, a, b) - radius
         step = min(p.leg_top_step_m, max(nearest, footprint_radius_m) * angle_increment / 2)
         outlines.append(edge_outline(a, b, radius, step))
