@@ -13,7 +13,8 @@ A tick, in order:
    arrival or a lost target stops the robot here;
 2. the goal pose's estimate (``pose_approach``);
 3. the transition of Figs. 14-15, with the spiral-entry rules hooked in (``spiral_entry_*``),
-   then the leave rules (``leave_when_clear``, ``leave_the_turn``, ``leave_towards_goal``);
+   then the leave rules (``leave_when_clear``, ``leave_the_turn``, ``leave_towards_goal``),
+   and last ``leave_with_progress``, which may hold back any leave of the circle after a loop;
 4. the state's controller's command (the head's stop passed to the base with
    ``head_limit_to_base``; the head's target integrated on its own command with
    ``head_integrates_command``), replaced by the pose approach's while its leg runs, and the
@@ -42,7 +43,12 @@ from services.mixer.criteria import (
 from services.mixer.entry import near_enough, obstacle_closing, out_of_the_way, stands_still
 from services.mixer.fresh_features import fresh_ibvs_command
 from services.mixer.guard import guarded
-from services.mixer.leave import leave_the_turn, leave_towards_goal, leave_when_clear
+from services.mixer.leave import (
+    leave_the_turn,
+    leave_towards_goal,
+    leave_when_clear,
+    leave_with_progress,
+)
 from services.mixer.limits import base_turns_for_head, head_origin, limited
 from services.mixer.model import (
     NO_CENTRE,
@@ -87,6 +93,7 @@ BEHAVIOURS = (  # in the order a tick applies them
         "leave",
         lambda p: p.pose_approach and (p.leave_near_m > 0 or p.leave_aligned_deg > 0),
     ),
+    Behaviour("leave_with_progress", "leave", lambda p: p.pose_approach and p.loop_radius_m > 0),
     Behaviour("pose_approach", "pose_approach", lambda p: p.pose_approach),
     Behaviour("head_limit_to_base", "limits", lambda p: p.head_limit_to_base),
     Behaviour("head_integrates_command", "limits", lambda p: p.head_integrates_command, False),
@@ -231,6 +238,11 @@ def step(
         and leave_towards_goal(inputs, goal_pose, params, robot)
     )
     machine = 3 if leaving else machine
+    leaves = state.leaves
+    if "leave_with_progress" in on and state.state == 2 and machine == 3:
+        may_leave, leaves = leave_with_progress(leaves, goal_pose, inputs.t_s, params)
+        machine = machine if may_leave else 2
+        leaving = leaving and may_leave
     pinned_since, approaching, turning, approach = None, False, False, None
     if "pose_approach" in on:
         pinned_since, approaching, turning, approach = pose_approach(
@@ -245,6 +257,7 @@ def step(
         goal_pose=goal_pose,
         approaching=approaching,
         turning_in_place=turning,
+        leaves=leaves,
     )
     mode = mode_of(machine)
     if mode == MODE_SPIRAL:

@@ -8,16 +8,25 @@ I/O; each is off at its thesis value.
 - ``leave_aligned_deg``, ``leave_lookahead_m``, ``leave_near_m``: on the circle, leave for the
   goal pose when the base heads at it through a clear corridor, or passes near it
   (:func:`leave_towards_goal`); the pose approach then drives there.
+- ``loop_radius_m``, ``loop_progress_m``, ``loop_hold_s``: a leave where the robot left before,
+  no nearer the goal, is a loop; then a leave needs progress (:func:`leave_with_progress`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from common.robot import Robot
 from services.mixer.approach import GoalEstimate
 from services.mixer.guard import corridor_clear
-from services.mixer.model import SPIRAL_STATES, MixerInputs, MixerParams, MixerState
+from services.mixer.model import (
+    SPIRAL_STATES,
+    LeaveMemory,
+    MixerInputs,
+    MixerParams,
+    MixerState,
+)
 
 
 def leave_when_clear(
@@ -73,3 +82,43 @@ def leave_towards_goal(
     length = min(distance, params.leave_lookahead_m)
     half_width = robot.footprint_radius_m + params.corridor_margin_m
     return corridor_clear(inputs.points, half_width, length)
+
+
+def position_at_goal(goal_pose: GoalEstimate) -> tuple[float, float]:
+    """The robot's position (m) in the frame of the goal pose, which is given in the robot's."""
+    x, y, heading = goal_pose.pose
+    c, s = math.cos(heading), math.sin(heading)
+    return -c * x - s * y, s * x - c * y
+
+
+def leave_with_progress(
+    memory: LeaveMemory, goal_pose: GoalEstimate | None, t_s: float, params: MixerParams
+) -> tuple[bool, LeaveMemory]:
+    """(whether a due leave of the circle may go ahead, the memory after it), Bug2's leave
+    rule after a loop (Lumelsky and Stepanov 1987: leave the boundary only nearer the goal than
+    where it was met). A leave within ``loop_radius_m`` of an earlier one and no more than
+    ``loop_progress_m`` nearer the goal than it is a loop: IBVS drives back into the obstacle,
+    the spiral takes the robot round to the same place, and again (a room of seed 61 left at
+    the same spot nine times, 0.01 m nearer each time). From then on a leave needs the goal
+    distance that earlier leave had less ``loop_progress_m``, and until then the robot stays
+    on the circle, going on round the obstacle; within ``leave_near_m`` of the goal it may
+    always leave. The need lapses after ``loop_hold_s`` (a circle round one small obstacle
+    never comes nearer), with the leaves before it forgotten."""
+    if goal_pose is None:
+        return True, memory
+    if memory.since_s is not None and t_s - memory.since_s >= params.loop_hold_s:
+        memory = LeaveMemory()
+    here = position_at_goal(goal_pose)
+    distance = math.hypot(*here)
+    if distance < params.leave_near_m:
+        return True, memory
+    needs = math.inf if memory.needs_m is None else memory.needs_m
+    for point in memory.points:
+        beat = math.hypot(*point) - params.loop_progress_m
+        if math.dist(point, here) < params.loop_radius_m and distance > beat:
+            needs = min(needs, beat)
+    if distance >= needs:
+        since = t_s if memory.since_s is None else memory.since_s
+        return False, replace(memory, needs_m=needs, since_s=since)
+    points = (*memory.points, here)[-params.loop_leaves_kept :]
+    return True, replace(memory, points=points)

@@ -81,6 +81,10 @@ class MixerParams:
     leave_aligned_deg: Degrees
     leave_lookahead_m: NonNegative
     leave_near_m: NonNegative
+    loop_radius_m: NonNegative
+    loop_progress_m: NonNegative
+    loop_hold_s: NonNegative
+    loop_leaves_kept: Annotated[int, Range(ge=1)]
     spiral_only_before_goal: bool
     way_half_width_m: NonNegative
     spiral_needs_forward: bool
@@ -168,6 +172,17 @@ class MixerInputs:
 
 
 @dataclass(frozen=True)
+class LeaveMemory:
+    """Where the robot left the circle (state 2 to 3), as positions in the goal pose's frame
+    (fixed in the world while the estimate holds; m), and, once a loop was seen, the goal
+    distance a leave must beat (m) and since when (s)."""
+
+    points: tuple[tuple[float, float], ...] = ()
+    needs_m: float | None = None
+    since_s: float | None = None
+
+
+@dataclass(frozen=True)
 class MixerState:
     state: int = 0
     last_ibvs: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -187,6 +202,7 @@ class MixerState:
         False  # on its last part: on the goal's position, turning to its heading
     )
     reversed_m: float = 0.0  # commanded backwards beyond where the base last drove forward to
+    leaves: LeaveMemory = field(default_factory=LeaveMemory)  # where it left the circle
 
 
 @dataclass(frozen=True)

@@ -224,7 +224,15 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             dt_s(),
             stale(stamp_ns),
         )
+        needs_before = latest.state.leaves.needs_m
         latest.state, out = step(latest.state, inputs, params, goal, robot)
+        needs = latest.state.leaves.needs_m
+        if needs is not None and needs != needs_before:
+            log.info(
+                "a loop at t=%.3f s: the circle is left again only nearer the goal than %.2f m",
+                inputs.t_s,
+                needs,
+            )
         latest.mode = out.mode
         header = Header.at(stamp_ns)
         publish_commands(header, out.head_target, out.v, out.omega)

@@ -27,8 +27,16 @@ from services.mixer.approach import (
 )
 from services.mixer.compose import step, transition
 from services.mixer.guard import forward_blocked, in_corridor, scan_points, way_clear
+from services.mixer.leave import leave_with_progress, position_at_goal
 from services.mixer.limits import MAX_TICK_GAP, base_turns_for_head
-from services.mixer.model import PARAMS_FILE, Goal, MixerInputs, MixerParams, MixerState
+from services.mixer.model import (
+    PARAMS_FILE,
+    Goal,
+    LeaveMemory,
+    MixerInputs,
+    MixerParams,
+    MixerState,
+)
 from services.mixer.tracking import (
     TagEstimate,
     pan_towards,
@@ -616,3 +624,57 @@ def test_a_centre_with_an_infinite_bearing_is_no_obstacle() -> None:
                 ROBOT,
             )
             assert math.isfinite(out.v)
+
+
+def test_the_robots_place_in_the_goal_frame() -> None:
+    """The goal 3 m ahead and 1 m left, facing the robot's left: in the goal's frame the robot
+    stands 1 m behind it and 3 m to its left, (-1, 3), at the goal's distance."""
+    here = position_at_goal(GoalEstimate((3.0, 1.0, math.pi / 2), Odometry(0.0, 0.0)))
+    assert here == pytest.approx((-1.0, 3.0))
+    assert math.hypot(*here) == pytest.approx(math.hypot(3.0, 1.0))
+
+
+def goal_from(place: tuple[float, float]) -> GoalEstimate:
+    """The goal pose seen by a robot at ``place`` in the goal's frame, heading along its x."""
+    return GoalEstimate((-place[0], -place[1], 0.0), Odometry(0.0, 0.0))
+
+
+def test_a_second_leave_at_the_same_place_is_a_loop_and_then_a_leave_needs_progress() -> None:
+    first, again, round_it, nearer = (-2.8, 0.5), (-2.78, 0.45), (-2.0, 1.9), (-2.2, 0.3)
+    ok, memory = leave_with_progress(LeaveMemory(), goal_from(first), 10.0, DEFAULT)
+    assert ok and memory.points == (pytest.approx(first),) and memory.needs_m is None
+    ok, memory = leave_with_progress(memory, goal_from(again), 20.0, DEFAULT)
+    needs = math.hypot(*first) - DEFAULT.loop_progress_m
+    assert not ok and memory.needs_m == pytest.approx(needs) and memory.since_s == 20.0
+    # elsewhere on the way round, no nearer than that: still held
+    ok, memory = leave_with_progress(memory, goal_from(round_it), 25.0, DEFAULT)
+    assert not ok and math.hypot(*round_it) >= needs and memory.since_s == 20.0
+    # nearer the goal by the progress: it may leave, and is remembered
+    ok, memory = leave_with_progress(memory, goal_from(nearer), 30.0, DEFAULT)
+    assert ok and memory.points[-1] == pytest.approx(nearer)
+
+
+def test_the_need_for_progress_lapses_and_spares_the_goals_neighbourhood() -> None:
+    held = LeaveMemory(points=((-2.8, 0.5),), needs_m=2.5, since_s=0.0)
+    assert not leave_with_progress(held, goal_from((-2.8, 0.5)), DEFAULT.loop_hold_s - 1, DEFAULT)[
+        0
+    ]
+    ok, memory = leave_with_progress(held, goal_from((-2.8, 0.5)), DEFAULT.loop_hold_s, DEFAULT)
+    assert ok and memory.needs_m is None and len(memory.points) == 1
+    by_the_goal = LeaveMemory(points=((-0.3, 0.1),), needs_m=0.1, since_s=0.0)
+    assert leave_with_progress(by_the_goal, goal_from((-0.3, 0.12)), 1.0, DEFAULT)[0]
+    assert leave_with_progress(held, None, 1.0, DEFAULT) == (True, held)  # no goal known
+
+
+def test_a_loop_keeps_the_robot_on_the_circle_in_the_default_profile_only() -> None:
+    """The leave for the goal down a clear corridor (the test above), where the robot left
+    before: the default profile stays on the circle; without the rule it leaves."""
+    odometry = Odometry(0.0, 0.0)
+    goal_pose = GoalEstimate((3.0, 0.05, 0.5), odometry)
+    before = LeaveMemory(points=(position_at_goal(goal_pose),))
+    state = MixerState(state=2, goal_pose=goal_pose, leaves=before)
+    tick = replace(inputs(0.0, (0.75, math.pi / 2), 1, head=0.5), odometry=odometry)
+    held, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+    assert (out.state, held.approaching) == (2, False) and held.leaves.needs_m is not None
+    no_rule = params.replace(DEFAULT, loop_radius_m=0.0)
+    assert step(state, tick, no_rule, GOAL, ROBOT)[1].state == 3
