@@ -13,7 +13,7 @@ depth buffer), NaN or 0 where there is no return; pixels in OpenCV's convention.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -115,23 +115,45 @@ def fuse(laser_ranges: np.ndarray, depth_ranges: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PointMemory:
-    """Returns kept in the robot frame as the base moves (the depth's, and the leg tops' of
-    leg_tops.py): ``points`` (N, 2, m) carried by the wheels' odometry, each with the time it
-    was seen (``seen_s``), up to a bound."""
+    """Returns kept as the base moves (the depth's, and the leg tops' of leg_tops.py), in the
+    manner of a costmap in the odometry frame: ``points`` (N, 2, m) fixed in the frame of the
+    base where the memory began, ``pose`` the base's (x, y, yaw) in it as the wheels' odometry
+    integrates it, each point with the time it was seen (``seen_s``), up to a bound. Thinned in
+    that fixed frame, a point stays in its cell however the base moves: thinning the points in
+    the moving robot frame lumps neighbours into one cell at each step, and a memory kept so
+    wore away what it had seen within a second or two."""
 
     points: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     seen_s: np.ndarray = field(default_factory=lambda: np.empty(0))
     odometry: Odometry | None = None
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-def carry(points: np.ndarray, forward_m: float, turn_rad: float) -> np.ndarray:
-    """Fixed points' coordinates (N, 2) in the robot frame after the base moved ``forward_m``
-    along an arc turning by ``turn_rad`` (common/odometry.py's ``move_point``, for arrays)."""
-    half = turn_rad / 2
-    x = points[:, 0] - forward_m * math.cos(half)
-    y = points[:, 1] - forward_m * math.sin(half)
-    c, s = math.cos(turn_rad), math.sin(turn_rad)
-    return np.column_stack([c * x + s * y, -s * x + c * y])
+def advance(
+    pose: tuple[float, float, float], forward_m: float, turn_rad: float
+) -> tuple[float, float, float]:
+    """The base's pose after it moved ``forward_m`` along an arc turning by ``turn_rad``: the
+    chord at the mean heading (the inverse of common/odometry.py's ``move_point``)."""
+    x, y, yaw = pose
+    heading = yaw + turn_rad / 2
+    return x + forward_m * math.cos(heading), y + forward_m * math.sin(heading), yaw + turn_rad
+
+
+def to_memory_frame(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """Robot-frame ``points`` (N, 2) in the memory's fixed frame, the base at ``pose``."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.column_stack(
+        [x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]]
+    )
+
+
+def to_robot_frame(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """The memory's fixed-frame ``points`` (N, 2) in the robot frame, the base at ``pose``."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = points[:, 0] - x, points[:, 1] - y
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
 
 def thin(points: np.ndarray, seen_s: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -148,11 +170,12 @@ def thin(points: np.ndarray, seen_s: np.ndarray, cell_m: float) -> tuple[np.ndar
 
 
 def move_memory(memory: PointMemory, odometry: Odometry | None, robot: Robot) -> PointMemory:
-    """``memory`` carried to the wheel angles ``odometry`` (unchanged without a reading)."""
-    if odometry is None or memory.odometry is None or len(memory.points) == 0:
-        return PointMemory(memory.points, memory.seen_s, odometry or memory.odometry)
+    """``memory`` with the base moved to the wheel angles ``odometry`` (unchanged without a
+    reading): its pose advances, its points stay where they are."""
+    if odometry is None or memory.odometry is None:
+        return replace(memory, odometry=odometry or memory.odometry)
     forward, turn = base_motion(memory.odometry, odometry, robot)
-    return PointMemory(carry(memory.points, forward, turn), memory.seen_s, odometry)
+    return replace(memory, odometry=odometry, pose=advance(memory.pose, forward, turn))
 
 
 def remember(
@@ -165,20 +188,22 @@ def remember(
     cell_m: float,
     max_points: int,
 ) -> PointMemory:
-    """``memory`` carried to ``odometry``, with ``seen`` (N, 2, the current frame) added at
-    ``t_s`` (s), points older than ``memory_s`` forgotten, one per ``cell_m`` kept, and at most
-    ``max_points`` (the newest). The points stay newest first (``t_s`` is the latest time)."""
+    """``memory`` moved to ``odometry``, with ``seen`` (N, 2, the current robot frame) added at
+    ``t_s`` (s), points older than ``memory_s`` forgotten, one per ``cell_m`` (of the fixed
+    frame) kept, and at most ``max_points`` (the newest). The points stay newest first (``t_s``
+    is the latest time)."""
     moved = move_memory(memory, odometry, robot)
-    points = np.concatenate([np.asarray(seen, float).reshape(-1, 2), moved.points])
-    seen_s = np.concatenate([np.full(len(seen), t_s), moved.seen_s])
+    seen_fixed = to_memory_frame(np.asarray(seen, float).reshape(-1, 2), moved.pose)
+    points = np.concatenate([seen_fixed, moved.points])
+    seen_s = np.concatenate([np.full(len(seen_fixed), t_s), moved.seen_s])
     fresh = seen_s > t_s - memory_s
     points, seen_s = thin(points[fresh], seen_s[fresh], cell_m)
-    return PointMemory(points[:max_points], seen_s[:max_points], moved.odometry)
+    return replace(moved, points=points[:max_points], seen_s=seen_s[:max_points])
 
 
 def recall_points(memory: PointMemory, t_s: float, memory_s: float) -> np.ndarray:
-    """The remembered points (N, 2) not older than ``memory_s`` at ``t_s``."""
-    return memory.points[memory.seen_s > t_s - memory_s]
+    """The remembered points (N, 2, the robot frame) not older than ``memory_s`` at ``t_s``."""
+    return to_robot_frame(memory.points[memory.seen_s > t_s - memory_s], memory.pose)
 
 
 def fold_depth(

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from common.odometry import Odometry
+from common.odometry import Odometry, move_point
 from common.robot import load_robot
 from services.laser_processing.depth import (
     CameraMount,
@@ -170,6 +170,36 @@ def test_memory_carries_a_point_through_a_turn_and_forgets_it():
         turned, np.empty((0, 2)), 3.5, wheels_after_turn(math.pi / 2), ROBOT, 3.0, 0.05, 100
     )
     assert len(later.points) == 0
+
+
+def wheels_after(forward_m: float, turn_rad: float) -> Odometry:
+    """Wheel angles after the base drove ``forward_m`` turning by ``turn_rad``, from (0, 0)."""
+    half_turn = turn_rad * ROBOT.wheel_separation_m / 2
+    return Odometry(
+        (forward_m - half_turn) / ROBOT.wheel_radius_m,
+        (forward_m + half_turn) / ROBOT.wheel_radius_m,
+    )
+
+
+def test_memory_keeps_every_point_it_saw_as_the_base_moves():
+    """A wall of returns seen once, then 200 small steps along an arc with nothing new seen:
+    every point is still remembered, where the wheels say it is. (Thinned in the moving robot
+    frame, as the memory first was, each step lumped neighbours into one cell, and what the
+    camera had seen wore away: a sphere's side seen from afar was gone by the time the robot
+    reached it, room 6 of seed 83, fixed criterion.)"""
+    cell = 0.05
+    ys = np.arange(-0.5, 0.5, cell) + cell / 2
+    wall = np.column_stack([np.full(ys.size, 1.5), ys])
+    memory = remember(PointMemory(), wall, 0.0, Odometry(0, 0), ROBOT, 5.0, cell, 4000)
+    expected = [tuple(p) for p in wall]
+    step_m, step_rad = 0.004, 0.006
+    for i in range(1, 201):
+        wheels = wheels_after(step_m * i, step_rad * i)
+        memory = remember(memory, np.empty((0, 2)), 0.01 * i, wheels, ROBOT, 5.0, cell, 4000)
+        expected = [move_point(p, step_m, step_rad) for p in expected]
+    recalled = recall_points(memory, 2.0, 5.0)
+    assert len(recalled) == len(wall)
+    assert recalled == pytest.approx(np.array(expected), abs=1e-9)
 
 
 def test_memory_is_bounded_and_thinned():
