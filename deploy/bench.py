@@ -351,7 +351,7 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
             "realtime_controllers", clock="realtime", compose="controllers"
         ),
         "lockstep": run("lockstep"),
-        "lockstep_depth": run("lockstep_depth", overrides=["sim.depth_camera=true"]),
+        "lockstep_no_depth": run("lockstep_no_depth", overrides=["sim.depth_camera=false"]),
         "lockstep_recording": run("lockstep_recording", record=True),
         "composed": run("composed", compose="all"),
         "composed_controllers": run("composed_controllers", compose="controllers"),
@@ -374,7 +374,7 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
         "image_to_cmd_ms_controllers_composed": _drop_n(latency_controllers["image_to_cmd"]),
         "stage_latency_ms": {k: _drop_n(v) for k, v in latency.items()},
         "lockstep_rtf": lockstep["real_time_factor"],
-        "lockstep_rtf_depth": runs["lockstep_depth"]["real_time_factor"],
+        "lockstep_rtf_no_depth": runs["lockstep_no_depth"]["real_time_factor"],
         "lockstep_rtf_recording": runs["lockstep_recording"]["real_time_factor"],
         "lockstep_rtf_composed": runs["composed"]["real_time_factor"],
         "lockstep_rtf_controllers_composed": runs["composed_controllers"]["real_time_factor"],

@@ -41,7 +41,7 @@ BEAMS = 666
 # What each service publishes and (at least) subscribes, by topic name
 # (docs/design.md#processes-and-keys).
 PUBLISHES = {
-    "sim": {"scan", "image", "joint_states", "clock", "truth"},
+    "sim": {"scan", "image", "depth", "joint_states", "clock", "truth"},  # depth: default profile
     "detector": {"vf", "tag"},
     "laser_processing": {"spiral_center", "nb_obst", "viz_obstacle", "scan_fused", "viz_depth"}
     | {"viz_leg_tops"}

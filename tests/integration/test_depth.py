@@ -4,13 +4,15 @@ that are all a laser 0.10 m above the floor shows.
 - `table_overhang`: a conference table whose legs stand wide of the straight way, so that the
   laser sees a clear way under its top. Without depth the robot drives into the top (laser
   processing's leg tops do not join legs 1.76 m apart: `leg_link_m`); with the sim's depth
-  camera and laser processing's depth fusion it goes round the table without touching it. The
+  camera and laser processing's depth fusion (the default profile) it goes round the table
+  without touching it. The
   run is cut once the robot is past the table (its back edge at x = 4.0 m, reached at 24.8 s).
 - `table_beside_start` (hard room 12 of seed 1): the robot starts 0.46 m from a table, beside
   it, its head on the tag, and the spiral takes it along the table; the camera never sees the
-  top. With the leg tops off the body meets the top (at 6.3 s); with them (the default
-  profile) the top's edges stand in the scan, the guard and the spiral keep off them, and
-  nothing is touched. The run is cut at 15 s, long after that contact."""
+  top. Both runs are without the depth, to show the leg tops alone. With the leg tops off the
+  body meets the top (at 6.3 s); with them (the default) the top's edges stand in the scan,
+  the guard and the spiral keep off them, and nothing is touched. The run is cut at 15 s, long
+  after that contact."""
 
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ PAST_THE_TABLE_S = 30.0
 BESIDE_START = str(CATALOGUE_DIR / "extra" / "table_beside_start.toml")
 ALONG_THE_TABLE_S = 15.0
 BESIDE_START_TOP = "obstacle1_table_top"
+# The leg tops' pair of runs without the depth (on by default), so that they show the tops alone.
+NO_DEPTH = ["mixer.criterion=prediction", "sim.depth_camera=false"]
 
 
 def run(
@@ -52,12 +56,12 @@ def run(
 
 
 def test_without_depth_the_robot_drives_into_the_table_top(tmp_path, namespace) -> None:
-    result, _ = run(tmp_path, namespace, OVERHANG, [], PAST_THE_TABLE_S)
+    result, _ = run(tmp_path, namespace, OVERHANG, ["sim.depth_camera=false"], PAST_THE_TABLE_S)
     assert result["outcome"] == "collision", result
 
 
 def test_with_depth_the_robot_goes_round_the_table(tmp_path, namespace) -> None:
-    result, trace = run(tmp_path, namespace, OVERHANG, ["sim.depth_camera=true"], PAST_THE_TABLE_S)
+    result, trace = run(tmp_path, namespace, OVERHANG, [], PAST_THE_TABLE_S)  # the default
     assert result["collisions"] == 0, result
     assert result["outcome"] == "timeout", result  # cut at PAST_THE_TABLE_S, as meant
     assert result["min_clearance_m"] > 0.2
@@ -65,14 +69,14 @@ def test_with_depth_the_robot_goes_round_the_table(tmp_path, namespace) -> None:
 
 
 def test_without_leg_tops_the_robot_drives_into_the_top_beside_it(tmp_path, namespace) -> None:
-    overrides = ["mixer.criterion=prediction", "laser_processing.leg_tops=false"]
+    overrides = [*NO_DEPTH, "laser_processing.leg_tops=false"]
     result, _ = run(tmp_path, namespace, BESIDE_START, overrides, ALONG_THE_TABLE_S)
     assert result["outcome"] == "collision", result
     assert result["contacts"] == [BESIDE_START_TOP], result
 
 
 def test_with_leg_tops_the_robot_keeps_off_the_top_beside_it(tmp_path, namespace) -> None:
-    overrides = ["mixer.criterion=prediction"]
+    overrides = NO_DEPTH
     result, _ = run(tmp_path, namespace, BESIDE_START, overrides, ALONG_THE_TABLE_S)
     assert result["collisions"] == 0, result
     assert result["outcome"] == "timeout", result  # cut at ALONG_THE_TABLE_S, as meant

@@ -91,13 +91,15 @@ def test_composed_services_drive_as_separate_processes_do(tmp_path, namespace) -
 
 REFERENCE_TRACE = Path(__file__).parents[1] / "data" / "table_chair_lockstep_25s_latency0.csv"
 # What the code the trace was recorded on did: no declared latency and the infinite floor
-# (before issue 12), IBVS's constant gain (before issue 17), no leg tops (before issue 19's).
+# (before issue 12), IBVS's constant gain (before issue 17), no leg tops and no depth (before
+# issue 19's).
 RECORDED_ON = [
     "sim.image_latency_ticks=0",
     "sim.scan_latency_ticks=0",
     "sim.floor_margin_m=0",
     "ibvs.gain=constant",
     "laser_processing.leg_tops=false",
+    "sim.depth_camera=false",
 ]
 
 

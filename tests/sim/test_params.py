@@ -11,8 +11,18 @@ from sim_bridge.params import PARAMS_FILE, SimParams, load_sim_params
 
 def test_params_file_has_exactly_the_dataclass_fields() -> None:
     with PARAMS_FILE.open("rb") as f:
-        keys = set(tomllib.load(f))
+        keys = set(tomllib.load(f)) - {"profile"}
     assert keys == {f.name for f in dataclasses.fields(SimParams)}
+
+
+def test_the_default_profile_renders_depth_and_the_thesis_does_not() -> None:
+    """The depth camera feeds the default profile's depth fusion; the thesis profile differs
+    from the default in nothing else here, since its robot has a laser and an RGB camera only."""
+    with PARAMS_FILE.open("rb") as f:
+        assert set(tomllib.load(f)["profile"]["thesis"]) == {"depth_camera"}
+    assert load_sim_params().depth_camera
+    assert not load_sim_params(profile="thesis").depth_camera
+    assert load_sim_params(["depth_camera=false"]).depth_camera is False
 
 
 def test_params_load_and_agree() -> None:
