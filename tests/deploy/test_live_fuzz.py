@@ -6,6 +6,7 @@ armchair, to arrival, is `reactive-nav fuzz --live` beside `up` (docs/reliabilit
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -23,6 +24,27 @@ pytestmark = pytest.mark.xdist_group("pipeline")  # real processes: one pipeline
 PER_KEY = 300
 QUERY_TIMEOUT_S = 5.0
 MOVING_TIMEOUT_S = 20.0
+COUNTED_TIMEOUT_S = 20.0
+
+
+def counted_drops(
+    session: zenoh.Session, namespace: str
+) -> tuple[dict[str, Any], set[tuple[str, str]]]:
+    """The services' infos, asked again until each has counted drops on every key it subscribes
+    to (or COUNTED_TIMEOUT_S has passed), and the (service, key) pairs still at none: a node
+    counts a drop on its dispatch thread, which on a loaded machine may still be working through
+    the fuzz when it answers."""
+    deadline = time.monotonic() + COUNTED_TIMEOUT_S
+    while True:
+        infos = query_infos(session, namespace, QUERY_TIMEOUT_S)
+        not_counted = {
+            (name, key)
+            for name, info in infos.items()
+            for key in info["subscribes"]
+            if info["dropped"].get(key, 0) == 0
+        }
+        if (set(infos) == set(SERVICE_MODULES) and not not_counted) or time.monotonic() > deadline:
+            return infos, not_counted
 
 
 def test_malformed_payloads_on_every_key_are_dropped_and_counted(
@@ -38,18 +60,12 @@ def test_malformed_payloads_on_every_key_are_dropped_and_counted(
     with zenoh.open(client_config(deployed.router)) as session:
         before = deployed.pids()
         sent = fuzz_live(session, deployed.namespace, PER_KEY, seed=13, rate_hz=2000.0)
-        infos = query_infos(session, deployed.namespace, QUERY_TIMEOUT_S)
+        infos, not_counted = counted_drops(session, deployed.namespace)
         session.declare_subscriber(TOPICS["truth"].key(deployed.namespace), on_truth)
         assert moving.wait(MOVING_TIMEOUT_S), "the robot stopped moving after the fuzz"
     assert set(infos) == set(SERVICE_MODULES)  # every service answered
     assert {n: deployed.pids()[n] for n in SERVICE_MODULES} == {
         n: before[n] for n in SERVICE_MODULES
     }  # none died (supervisord would have started another)
-    not_counted = {
-        (name, key)
-        for name, info in infos.items()
-        for key in info["subscribes"]
-        if info["dropped"].get(key, 0) == 0
-    }
     assert not_counted == set()
     assert set(sent) == {key for info in infos.values() for key in info["subscribes"]}
