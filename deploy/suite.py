@@ -16,6 +16,7 @@ import statistics
 import sys
 import threading
 import time
+import uuid
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
@@ -228,13 +229,17 @@ def run_suite(
     rooms: Path | None = None,
     show_progress: bool = False,
     cluster: str | None = None,
+    namespace_prefix: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every (scenario, profile, criterion), ``jobs`` at a time, each with its own router,
-    port and namespace; ``suite.json`` is rewritten after each run. Every scenario and every
+    port and namespace (``PREFIX_SCENE_CRITERION_PROFILE``; the prefix ``suite`` and a tag of
+    this suite's own by default, so that suites side by side on one host, and their processes,
+    stay apart); ``suite.json`` is rewritten after each run. Every scenario and every
     run's settings are checked before the first starts (ScenarioError or ValueError naming the
     bad one; nothing is written). With a ``cluster`` (a Dask scheduler's address, or
     ``local``) the runs go to its workers instead (:mod:`deploy.cluster`)."""
     shortest = shortest_paths(rooms)
+    prefix = namespace_prefix or f"suite{uuid.uuid4().hex[:6]}"
     configs = [
         (
             scenario,
@@ -244,7 +249,7 @@ def run_suite(
                 criterion,
                 clock,
                 profile,
-                namespace=f"suite_{Path(scenario).stem}_{criterion}_{profile}",
+                namespace=f"{prefix}_{Path(scenario).stem}_{criterion}_{profile}",
                 overrides=list(overrides),
                 progress=False,
                 max_sim_s=max_sim_s,

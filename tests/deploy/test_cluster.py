@@ -21,6 +21,7 @@ from deploy.suite import run_suite
 pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
 SCENES = ["empty", "box"]
 SIM_S = 3.0
+PREFIX = f"suite{uuid.uuid4().hex[:6]}"  # this test's runs' namespaces, whatever else runs here
 STARTED_TIMEOUT_S = 120.0
 
 
@@ -33,8 +34,10 @@ def trace_until(run_dir: Path, t_s: float) -> list[str]:
 
 def test_a_cluster_suite_writes_the_rows_of_a_local_one(tmp_path: Path, processes_of) -> None:
     args = (SCENES, ["fixed"], ["default"], "lockstep")
-    local = run_suite(*args, tmp_path / "local", max_sim_s=SIM_S, jobs=2)
-    clustered = run_suite(*args, tmp_path / "cluster", max_sim_s=SIM_S, jobs=2, cluster=LOCAL)
+    local = run_suite(*args, tmp_path / "local", max_sim_s=SIM_S, jobs=2, namespace_prefix=PREFIX)
+    clustered = run_suite(
+        *args, tmp_path / "cluster", max_sim_s=SIM_S, jobs=2, cluster=LOCAL, namespace_prefix=PREFIX
+    )
     assert [r["outcome"] for r in clustered] == ["timeout"] * len(SCENES)  # ended by SIM_S
     assert sorted(r["scenario"] for r in clustered) == sorted(r["scenario"] for r in local)
     for scene in SCENES:
@@ -44,7 +47,7 @@ def test_a_cluster_suite_writes_the_rows_of_a_local_one(tmp_path: Path, processe
     written = json.loads((tmp_path / "cluster" / "suite.json").read_text())
     assert sorted(r["scenario"] for r in written["runs"]) == sorted(SCENES)
     assert written["summary"]["default/fixed"]["runs"] == len(SCENES)
-    assert [p for scene in SCENES for p in processes_of(f"suite_{scene}_fixed_default ")] == []
+    assert [p for scene in SCENES for p in processes_of(f"{PREFIX}_{scene}_fixed_default ")] == []
 
 
 def _worker_running(client, key: str) -> str | None:

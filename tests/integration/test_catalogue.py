@@ -8,6 +8,7 @@ it took 19 of `make test`'s 54 minutes."""
 from __future__ import annotations
 
 import json
+import uuid
 
 import pytest
 
@@ -16,6 +17,7 @@ from sim_bridge.scenario import catalogue
 
 pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
 CRITERIA = ("fixed", "prediction")
+PREFIX = f"suite{uuid.uuid4().hex[:6]}"  # this test's runs' namespaces, whatever else runs here
 
 
 def test_the_catalogue_arrives_with_the_criteria_taking_turns(tmp_path, processes_of) -> None:
@@ -24,13 +26,15 @@ def test_the_catalogue_arrives_with_the_criteria_taking_turns(tmp_path, processe
     runs, written = [], []
     for criterion, chosen in turns.items():
         out = tmp_path / criterion
-        runs += run_suite(chosen, [criterion], ["default"], "lockstep", out, jobs=2)
+        runs += run_suite(
+            chosen, [criterion], ["default"], "lockstep", out, jobs=2, namespace_prefix=PREFIX
+        )
         written += json.loads((out / "suite.json").read_text())["runs"]
     assert len(runs) == len(written) == len(scenes)
     assert {(r["scenario"], r["criterion"]) for r in written} == {
         (s, c) for c, chosen in turns.items() for s in chosen
     }
-    assert processes_of("suite_") == []
+    assert processes_of(f"{PREFIX}_") == []
     failures = {
         (r["scenario"], r["criterion"]): (r["outcome"], r["error"])
         for r in runs

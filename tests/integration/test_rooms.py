@@ -6,6 +6,7 @@ rooms keep `make test` within its time (20 took 26 of its 54 minutes)."""
 from __future__ import annotations
 
 import json
+import uuid
 
 import pytest
 
@@ -14,6 +15,7 @@ from sim_bridge.rooms import main as make_rooms
 
 pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("pipeline")]
 SEED, COUNT = 7, 10
+PREFIX = f"suite{uuid.uuid4().hex[:6]}"  # this test's runs' namespaces, whatever else runs here
 
 
 def test_ten_held_out_rooms_without_a_collision(tmp_path, processes_of) -> None:
@@ -27,9 +29,10 @@ def test_ten_held_out_rooms_without_a_collision(tmp_path, processes_of) -> None:
         tmp_path / "suite",
         jobs=2,
         rooms=rooms,
+        namespace_prefix=PREFIX,
     )
     assert len(runs) == COUNT
-    assert processes_of("suite_") == []
+    assert processes_of(f"{PREFIX}_") == []
     assert [r["scenario"] for r in runs if r["collisions"]] == []
     assert [r["scenario"] for r in runs if r["outcome"] in ("collision", "error")] == []
     summary = json.loads((tmp_path / "suite" / "suite.json").read_text())["summary"]
