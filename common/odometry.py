@@ -34,3 +34,13 @@ def move_point(
     x, y = point[0] - dx, point[1] - dy
     c, s = math.cos(turn_rad), math.sin(turn_rad)
     return c * x + s * y, -s * x + c * y
+
+
+def advance_pose(
+    pose: tuple[float, float, float], forward_m: float, turn_rad: float
+) -> tuple[float, float, float]:
+    """The base's pose after it moved ``forward_m`` along an arc turning by ``turn_rad``: the
+    chord at the mean heading (the inverse of :func:`move_point`)."""
+    x, y, yaw = pose
+    heading = yaw + turn_rad / 2
+    return x + forward_m * math.cos(heading), y + forward_m * math.sin(heading), yaw + turn_rad

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from common.odometry import Odometry, base_motion
+from common.odometry import Odometry, advance_pose, base_motion
 from common.robot import Robot
 from services.laser_processing.processing import LaserParams
 
@@ -129,16 +129,6 @@ class PointMemory:
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-def advance(
-    pose: tuple[float, float, float], forward_m: float, turn_rad: float
-) -> tuple[float, float, float]:
-    """The base's pose after it moved ``forward_m`` along an arc turning by ``turn_rad``: the
-    chord at the mean heading (the inverse of common/odometry.py's ``move_point``)."""
-    x, y, yaw = pose
-    heading = yaw + turn_rad / 2
-    return x + forward_m * math.cos(heading), y + forward_m * math.sin(heading), yaw + turn_rad
-
-
 def to_memory_frame(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
     """Robot-frame ``points`` (N, 2) in the memory's fixed frame, the base at ``pose``."""
     x, y, yaw = pose
@@ -175,7 +165,7 @@ def move_memory(memory: PointMemory, odometry: Odometry | None, robot: Robot) ->
     if odometry is None or memory.odometry is None:
         return replace(memory, odometry=odometry or memory.odometry)
     forward, turn = base_motion(memory.odometry, odometry, robot)
-    return replace(memory, odometry=odometry, pose=advance(memory.pose, forward, turn))
+    return replace(memory, odometry=odometry, pose=advance_pose(memory.pose, forward, turn))
 
 
 def remember(

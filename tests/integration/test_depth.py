@@ -34,7 +34,7 @@ BESIDE_START = str(CATALOGUE_DIR / "extra" / "table_beside_start.toml")
 ALONG_THE_TABLE_S = 15.0
 BESIDE_START_TOP = "obstacle1_table_top"
 # The leg tops' pair of runs without the depth (on by default), so that they show the tops alone.
-NO_DEPTH = ["mixer.criterion=prediction", "sim.depth_camera=false"]
+PREDICTION_NO_DEPTH = ["mixer.criterion=prediction", "sim.depth_camera=false"]
 
 
 def run(
@@ -69,14 +69,14 @@ def test_with_depth_the_robot_goes_round_the_table(tmp_path, namespace) -> None:
 
 
 def test_without_leg_tops_the_robot_drives_into_the_top_beside_it(tmp_path, namespace) -> None:
-    overrides = [*NO_DEPTH, "laser_processing.leg_tops=false"]
+    overrides = [*PREDICTION_NO_DEPTH, "laser_processing.leg_tops=false"]
     result, _ = run(tmp_path, namespace, BESIDE_START, overrides, ALONG_THE_TABLE_S)
     assert result["outcome"] == "collision", result
     assert result["contacts"] == [BESIDE_START_TOP], result
 
 
 def test_with_leg_tops_the_robot_keeps_off_the_top_beside_it(tmp_path, namespace) -> None:
-    overrides = NO_DEPTH
+    overrides = PREDICTION_NO_DEPTH
     result, _ = run(tmp_path, namespace, BESIDE_START, overrides, ALONG_THE_TABLE_S)
     assert result["collisions"] == 0, result
     assert result["outcome"] == "timeout", result  # cut at ALONG_THE_TABLE_S, as meant
