@@ -28,6 +28,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "deploy.suite",
         "run every catalogue scene (or a rooms folder) and tabulate the outcomes",
     ),
+    "compare": (
+        "deploy.compare",
+        "two suites' runs side by side: outcomes changed, sooner, later, the nearest pass",
+    ),
     "demo": ("deploy.demo", "what `make demo` runs: the armchair scene end to end"),
     "scene": (
         "sim_bridge.preview",
