@@ -91,6 +91,7 @@ TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the 
     "lockstep_rtf_controllers_composed": ">= 10 (issue 12, either composition)",
     "scan_to_cmd_ms_controllers_composed": "<= 5 p99 (issue 12, either deployment)",
     "image_to_cmd_ms_controllers_composed": "<= 10 p99",
+    "lockstep_cpu_s_per_sim_s": "(the launcher's router and recorder not counted)",
     "suite_wall_s": "<= 240 (issue 12)",
     "rooms100_wall_s": "<= 900 (issue 12)",
 }
@@ -381,11 +382,26 @@ def bench_pipeline(out: Path) -> dict[str, Any]:
         "same_outcome_recording": same_outcome("lockstep_recording"),
         "same_outcome_composed": same_outcome("composed"),
         "same_outcome_controllers_composed": same_outcome("composed_controllers"),
+        "lockstep_cpu_s_per_sim_s": cpu_per_sim_s(lockstep),
+        "lockstep_cpu_s_per_sim_s_composed": cpu_per_sim_s(runs["composed"]),
+        "lockstep_cpu_s_per_sim_s_controllers_composed": cpu_per_sim_s(
+            runs["composed_controllers"]
+        ),
         "rss_mb": lockstep["rss_mb"],
         "rss_mb_composed": runs["composed"]["rss_mb"],
         "rss_mb_controllers_composed": runs["composed_controllers"]["rss_mb"],
         "outcomes": {name: (r["outcome"], r["time_to_goal_s"]) for name, r in runs.items()},
     }
+
+
+def cpu_per_sim_s(run: dict[str, Any]) -> dict[str, float] | None:
+    """A run's CPU time per second of sim time, per process and in all (``total``): the work a
+    sim second costs, which, unlike the real-time factor, the machine's load hardly changes;
+    on 2 cores, lockstep can run at most 2 / total times real time."""
+    if not run["cpu_s"] or not run["sim_time_s"]:
+        return None
+    per_process = {name: round(cpu / run["sim_time_s"], 3) for name, cpu in run["cpu_s"].items()}
+    return {**per_process, "total": round(sum(run["cpu_s"].values()) / run["sim_time_s"], 3)}
 
 
 def _drop_n(figures: dict[str, float] | None) -> dict[str, float] | None:

@@ -43,6 +43,10 @@ LINK_FLAGS = {
     "peer": ["--mode", "peer", "--listen", "tcp/127.0.0.1:0"],
 }
 LOOPBACK = "127.0.0.1"
+# /proc/PID/stat after the command's name: utime is field 14 of proc(5), the name's field 2, so
+# index 11 of what follows it; stime comes next; both in clock ticks
+STAT_UTIME = 11
+CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 
 
 def free_port() -> int:
@@ -231,15 +235,30 @@ class Processes:
     def peak_rss_mb(self) -> dict[str, float]:
         """Each live process's peak resident memory (MiB, Linux's VmHWM)."""
         peaks = {}
-        for name, proc in self.procs.items():
-            try:
-                status = Path(f"/proc/{proc.pid}/status").read_text()
-            except OSError:
-                continue
+        for name, status in self._proc_files("status"):
             for line in status.splitlines():
                 if line.startswith("VmHWM:"):
                     peaks[name] = round(int(line.split()[1]) / 1024, 1)
         return peaks
+
+    def cpu_s(self) -> dict[str, float]:
+        """Each live process's CPU time so far (s, user and system, every thread's: Linux's
+        /proc/PID/stat), a figure of the work done that the machine's load hardly changes."""
+        used = {}
+        for name, stat in self._proc_files("stat"):
+            # after the command's name, which is in parentheses and may hold spaces
+            fields = stat.rsplit(")", 1)[1].split()
+            user, system = int(fields[STAT_UTIME]), int(fields[STAT_UTIME + 1])
+            used[name] = round((user + system) / CLOCK_TICKS_PER_S, 2)
+        return used
+
+    def _proc_files(self, file: str) -> Iterator[tuple[str, str]]:
+        """(name, text of /proc/PID/FILE) for each process still there to read."""
+        for name, proc in self.procs.items():
+            try:
+                yield name, Path(f"/proc/{proc.pid}/{file}").read_text()
+            except OSError:
+                continue
 
     @property
     def pids(self) -> list[int]:

@@ -336,6 +336,7 @@ def metrics(
     dropped: dict[str, int],
     wall_s: float,
     rss_mb: dict[str, float] | None = None,
+    cpu_s: dict[str, float] | None = None,
     error: str | None = None,
     failed: dict[str, int] | None = None,
 ) -> dict[str, Any]:
@@ -375,4 +376,5 @@ def metrics(
         "failed_computations": failed or {},
         "latency_ms": latencies_ms(record),
         "rss_mb": rss_mb or {},
+        "cpu_s": cpu_s or {},
     }

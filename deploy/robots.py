@@ -217,6 +217,7 @@ def run_robots(
             log.error("%s", exc)
         finally:
             rss_mb = processes.peak_rss_mb()
+            cpu_s = processes.cpu_s()
             processes.stop()
             for token in tokens:
                 token.undeclare()
@@ -239,6 +240,7 @@ def run_robots(
             dropped=counts.get(entry.name, ({}, {}))[0],
             wall_s=wall_s,
             rss_mb=rss_mb,
+            cpu_s=cpu_s,
             error=error,
             failed=counts.get(entry.name, ({}, {}))[1],
         )

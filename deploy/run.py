@@ -289,6 +289,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         dropped: dict[str, int] = {}
         failed: dict[str, int] = {}
         rss_mb: dict[str, float] = {}
+        cpu_s: dict[str, float] = {}
         try:
             start_bag(bag, liveliness, config, scenario, connect, overrides)
             start_services(processes, commands, config)
@@ -309,6 +310,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
             )
             dropped, failed = query_counts(session, config.namespace)
             rss_mb = processes.peak_rss_mb()
+            cpu_s = processes.cpu_s()
         except (KeyboardInterrupt, StopRequested):
             error = "interrupted"
             log.warning("interrupted: stopping every service")
@@ -339,6 +341,7 @@ def run_scenario(config: RunConfig) -> dict[str, Any]:
         dropped=dropped,
         wall_s=time.monotonic() - started,
         rss_mb=rss_mb,
+        cpu_s=cpu_s,
         error=error,
         failed=failed,
     )
@@ -534,14 +537,11 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         "service's params.toml); checked before anything starts",
     )
     add_realism_arg(parser)
-    parser.add_argument(
-        "--compose",
-        nargs="?",
-        const="all",
-        choices=tuple(COMPOSE_GROUPS),
-        help="services in one process over one Zenoh session (like ROS 2 composition): "
-        "'all' (the default for a bare --compose) every service, 'controllers' every service "
-        "but the sim, which keeps its own process (and its own core)",
+    add_compose_arg(
+        parser,
+        "services in one process over one Zenoh session (like ROS 2 composition): 'all' (the "
+        "default for a bare --compose) every service, 'controllers' every service but the sim, "
+        "which keeps its own process (and its own core)",
     )
     parser.add_argument(
         "--ros2",
@@ -564,6 +564,13 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--log-level", default="WARNING", help="this process's log level (default WARNING)"
+    )
+
+
+def add_compose_arg(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--compose [all|controllers]`` (a bare ``--compose``: all), for run and suite."""
+    parser.add_argument(
+        "--compose", nargs="?", const="all", choices=tuple(COMPOSE_GROUPS), help=help_text
     )
 
 

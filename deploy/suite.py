@@ -31,6 +31,7 @@ from deploy.launch import setting
 from deploy.record import OUTCOMES
 from deploy.run import (
     RunConfig,
+    add_compose_arg,
     add_realism_arg,
     checked_scenario,
     checked_settings,
@@ -230,6 +231,7 @@ def run_suite(
     show_progress: bool = False,
     cluster: str | None = None,
     namespace_prefix: str | None = None,
+    compose: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every (scenario, profile, criterion), ``jobs`` at a time, each with its own router,
     port and namespace (``PREFIX_SCENE_CRITERION_PROFILE``; the prefix ``suite`` and a tag of
@@ -237,7 +239,8 @@ def run_suite(
     stay apart); ``suite.json`` is rewritten after each run. Every scenario and every
     run's settings are checked before the first starts (ScenarioError or ValueError naming the
     bad one; nothing is written). With a ``cluster`` (a Dask scheduler's address, or
-    ``local``) the runs go to its workers instead (:mod:`deploy.cluster`)."""
+    ``local``) the runs go to its workers instead (:mod:`deploy.cluster`). ``compose`` runs
+    each run's services composed (``run --compose``): the same lockstep run for less CPU."""
     shortest = shortest_paths(rooms)
     prefix = namespace_prefix or f"suite{uuid.uuid4().hex[:6]}"
     configs = [
@@ -253,6 +256,7 @@ def run_suite(
                 overrides=list(overrides),
                 progress=False,
                 max_sim_s=max_sim_s,
+                compose=compose,
             ),
         )
         for scenario in scenarios
@@ -344,6 +348,11 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
         help="runs at a time, each its own router and processes (default: one per core, "
         f"{default_jobs()} here)",
     )
+    add_compose_arg(
+        parser,
+        "each run's services composed, as run --compose ('all' for a bare --compose): in "
+        "lockstep the same runs, for less CPU each, so more fit at a time",
+    )
     parser.add_argument(
         "--cluster",
         metavar="ADDRESS",
@@ -369,6 +378,7 @@ def main(argv: Sequence[str], command: str = "suite") -> int:
             args.rooms,
             show_progress=True,
             cluster=args.cluster,
+            compose=args.compose,
         )
     except (ScenarioError, ValueError) as exc:
         print(f"reactive-nav {command}: {exc}", file=sys.stderr)

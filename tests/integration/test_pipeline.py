@@ -68,7 +68,7 @@ def test_two_lockstep_runs_have_identical_pose_sequences(tmp_path, namespace) ->
 def test_composed_services_drive_as_separate_processes_do(tmp_path, namespace) -> None:
     """``--compose all`` and ``--compose controllers`` change where the services run, not what
     they compute: in lockstep their poses equal those of one process per service, bit for bit,
-    up to the cap."""
+    up to the cap. Each run's record has every process's CPU time."""
     cap_s = 5.0
     traces = {}
     for compose in (None, "all", "controllers"):
@@ -81,8 +81,11 @@ def test_composed_services_drive_as_separate_processes_do(tmp_path, namespace) -
             max_sim_s=cap_s,
             compose=compose,
         )
-        run_scenario(config)
+        result = run_scenario(config)
         assert live_processes(config.namespace) == []
+        # each process's CPU time, read with its peak memory before it stops
+        assert result["cpu_s"].keys() == result["rss_mb"].keys() != set()
+        assert all(cpu > 0 for cpu in result["cpu_s"].values()), result["cpu_s"]
         traces[compose] = [row for row in poses(config.out) if float(row[0]) <= cap_s]
     assert len(traces[None]) == round(cap_s * 100) + 1
     assert traces["all"] == traces[None]
