@@ -340,8 +340,13 @@ def metrics(
     error: str | None = None,
     failed: dict[str, int] | None = None,
 ) -> dict[str, Any]:
-    """``metrics.json``; every key is documented in docs/record.md#metricsjson."""
-    truth, status = record.truth, record.status
+    """``metrics.json``; every key is documented in docs/record.md#metricsjson. An arrived
+    run's path, nearest pass and final errors end at its arrival: how many ticks the sim steps
+    after it, before the run stops, depends on the wall clock, and a lockstep run's record must
+    not. Its contacts count to the end."""
+    end_t = record.arrived_t if outcome == "arrived" and record.arrived_t is not None else math.inf
+    truth = [row for row in record.truth if row[0] <= end_t]
+    status = [row for row in record.status if row[0] <= end_t]
     final_pose_error_m = final_pose_error_deg = None
     if truth:
         _, x, y, yaw, *_ = truth[-1]
@@ -364,7 +369,7 @@ def metrics(
         else None,
         "path_length_m": round(path_length_m(truth), 3),
         "min_clearance_m": round(min(clearances), 3) if clearances else None,
-        "collisions": contact_episodes(truth),
+        "collisions": contact_episodes(record.truth),
         "contacts": sorted({name for _, names in record.contacts for name in names}),
         "spiral_entries": spiral_entries(status),
         "mode_switches": mode_switches(status),
