@@ -93,6 +93,7 @@ TARGETS = {  # issue 5's and issue 12's targets on this 2-core machine, for the 
     "image_to_cmd_ms_controllers_composed": "<= 10 p99",
     "lockstep_cpu_s_per_sim_s": "(the launcher's router and recorder not counted)",
     "suite_wall_s": "<= 240 (issue 12)",
+    "suite_wall_s_composed": "<= 240 (suite --compose --jobs N+1)",
     "rooms100_wall_s": "<= 900 (issue 12)",
 }
 
@@ -409,11 +410,21 @@ def _drop_n(figures: dict[str, float] | None) -> dict[str, float] | None:
 
 
 SUITE_JOBS = 2  # each lockstep pipeline keeps about one core busy; this machine has 2
+# composed, a run costs a third less CPU (lockstep_cpu_s_per_sim_s): one run more at a time
+COMPOSED_EXTRA_JOBS = 1
 
 
-def bench_suite(out: Path, jobs: int) -> float:
+def bench_suite(out: Path, jobs: int, compose: str | None = None) -> float:
     start = time.monotonic()
-    run_suite(catalogue(), ["fixed", "prediction"], ["default"], "lockstep", out, jobs=jobs)
+    run_suite(
+        catalogue(),
+        ["fixed", "prediction"],
+        ["default"],
+        "lockstep",
+        out,
+        jobs=jobs,
+        compose=compose,
+    )
     return round(time.monotonic() - start, 1)
 
 
@@ -422,7 +433,7 @@ ROOMS_SAMPLE = 20  # of its 100: room i is the same whatever the count (seed and
 ROOMS_FULL = 100
 
 
-def bench_rooms(out: Path, count: int, jobs: int) -> dict[str, float]:
+def bench_rooms(out: Path, count: int, jobs: int, compose: str | None = None) -> dict[str, Any]:
     """The wall time of the first ``count`` rooms of seed 1 (distance prediction, default
     profile), and from it the estimate for the 100 that docs/results.md runs."""
     write_rooms(count, ROOMS_SEED, out / "rooms", load_robot(), load_room_params())
@@ -435,6 +446,7 @@ def bench_rooms(out: Path, count: int, jobs: int) -> dict[str, float]:
         out / "runs",
         jobs=jobs,
         rooms=out / "rooms",
+        compose=compose,
     )
     wall_s = time.monotonic() - start
     return {
@@ -493,10 +505,16 @@ def main(argv: Sequence[str], command: str = "bench") -> int:
             figures.update(bench_pipeline(Path(tmp)))
         if not args.no_suite and not args.no_pipeline:
             figures["suite_wall_s"] = bench_suite(Path(tmp) / "suite", args.suite_jobs)
-            if args.rooms:
-                figures["rooms100_wall_s"] = bench_rooms(
-                    Path(tmp) / "rooms", args.rooms, args.suite_jobs
-                )
+            composed_jobs = args.suite_jobs + COMPOSED_EXTRA_JOBS
+            figures["suite_wall_s_composed"] = bench_suite(
+                Path(tmp) / "suite_composed", composed_jobs, compose="all"
+            )
+            if args.rooms:  # the quicker way, as a sweep would run
+                figures["rooms100_wall_s"] = {
+                    **bench_rooms(Path(tmp) / "rooms", args.rooms, composed_jobs, compose="all"),
+                    "jobs": composed_jobs,
+                    "compose": "all",
+                }
     print(table(figures))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
