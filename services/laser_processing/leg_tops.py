@@ -41,7 +41,9 @@ def isolated_posts(
     short dropout is still its neighbour, and one across a longer run of no returns (open space
     behind the leg) counts as far. A wall is no post whatever its dropouts (its pieces' neighbours
     lie at its own range); a piece of an object peeking out beside a nearer one has a nearer
-    neighbour."""
+    neighbour; nor is a cluster within ``leg_dropout_beams`` of the scan's first or last beam:
+    what lies beyond the field of view is unseen, not open (a box's side cut by it looks like a
+    leg, and a top from it to a real leg 1.3 m away walls off the way between them)."""
     r = np.asarray(ranges, dtype=np.float64)
     beams = kept_beams(r, p)
     if beams.size == 0:
@@ -68,10 +70,13 @@ def isolated_posts(
     after = np.full(starts.size, np.inf)
     near_after = adjacent[ends[:-1]]
     after[:-1][near_after] = kept[ends[:-1] + 1][near_after]
+    # within a dropout of the scan's first or last beam: cut by the field of view's edge
+    cut = (beams[starts] <= p.leg_dropout_beams) | (beams[ends] >= r.size - 1 - p.leg_dropout_beams)
     post = (
         (width <= p.leg_max_width_m)
         & (before - kept[starts] >= jump)
         & (after - kept[ends] >= jump)
+        & ~cut
     )
     return [
         np.column_stack([x[s : e + 1], y[s : e + 1]])

@@ -185,3 +185,22 @@ def test_a_leg_with_a_beam_dropped_across_it_is_still_a_post() -> None:
     posts = isolated_posts(ranges, LASER.angle_min, LASER.angle_increment, LASER.x_m, P)
     assert len(posts) == 1
     assert len(posts[0]) == hit.size - 1
+
+
+@pytest.mark.parametrize("dropped_at_edge", [0, 2])
+def test_a_piece_cut_by_the_edge_of_the_field_of_view_is_no_post(dropped_at_edge: int) -> None:
+    """An object that the field of view's first or last beams cut (room_074 of seed 1: a box's
+    side as the robot turned past it) shows a piece as narrow as a leg with nothing kept beyond
+    it, but what lies beyond is unseen, not open: no post there, even with the beams at the
+    very edge dropped; the same piece inside the field of view, with no returns round it, is
+    one."""
+    piece = slice(dropped_at_edge, dropped_at_edge + 10)  # ~4.6 cm at 0.73 m
+    first = np.full(LASER.beams, np.inf)
+    first[piece] = 0.73
+    first[:dropped_at_edge] = np.nan
+    last = first[::-1].copy()
+    inside = np.roll(first, LASER.beams // 3)
+    args = (LASER.angle_min, LASER.angle_increment, LASER.x_m, P)
+    assert isolated_posts(first, *args) == []
+    assert isolated_posts(last, *args) == []
+    assert len(isolated_posts(inside, *args)) == 1
