@@ -228,7 +228,7 @@ def format_comparison(before: Side, after: Side, result: Comparison) -> str:
         changes = [_time_change(pair) for pair in both]
         lines.append(
             f"- time to goal of the runs arrived both times and not the same: median change "
-            f"{statistics.median(changes):+.1f} s"
+            f"{statistics.median(changes):+.2f} s"
         )
     for title, runs in (
         ("only before", result.only_before),

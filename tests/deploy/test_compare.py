@@ -74,7 +74,7 @@ def test_the_table_names_each_changed_run_and_the_rates() -> None:
     assert "| after | 5/6 | 1 | room_004/fixed/default collision |" in text
     assert "| room_004/fixed/default | arrived 20.00 | collision - | 0.200 → 0.000 |" in text
     assert "1 the same" in text and "2 changed outcome" in text
-    assert "median change +1.8 s" in text  # -4.5 and +8.0
+    assert "median change +1.75 s" in text  # -4.5 and +8.0
 
 
 def test_suites_of_different_profiles_pair_by_scene_and_criterion() -> None:
