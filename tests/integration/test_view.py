@@ -40,6 +40,9 @@ CLIENT = Path(__file__).parents[1] / "foxglove_client" / "client.js"
 WATCHED = ("/scan_raw", "/markers", "/tf", "/xtion/rgb/image_raw/compressed", "/path")
 PERIOD_S = 0.05  # the publishing loop's pace (wall), until the client has what it wants
 CORNERS = [300.0, 200.0, 340.0, 200.0, 340.0, 240.0, 300.0, 240.0]
+# of each watched channel: an image whose tag comes more than the view's TAG_WAIT_S after it
+# (a loaded machine) is drawn without its corners, as the view means to; one of three has them
+MESSAGES_EACH = 3
 
 
 def scan(tick: int) -> LaserScan:
@@ -105,7 +108,7 @@ def test_a_foxglove_client_sees_the_pipeline_as_published(
     view: str, router: str, namespace: str
 ) -> None:
     client = subprocess.Popen(
-        ["node", str(CLIENT), view, ",".join(WATCHED), "1", "30000"],
+        ["node", str(CLIENT), view, ",".join(WATCHED), str(MESSAGES_EACH), "30000"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -168,11 +171,18 @@ def test_a_foxglove_client_sees_the_pipeline_as_published(
     tick = received["/tf"][0] // 10_000_000
     assert (base.translation.x, base.translation.y) == pytest.approx((0.01 * tick, 0.5))
     assert base.rotation.z == pytest.approx(np.sin(0.125))
-    compressed = ros("/xtion/rgb/image_raw/compressed", "sensor_msgs/msg/CompressedImage")
-    assert compressed.format == "jpeg"
-    picture = cv2.imdecode(np.asarray(compressed.data, np.uint8), cv2.IMREAD_COLOR)
-    assert picture.shape == (480, 640, 3)
-    b, g, r = (int(c) for c in picture[200, 320])  # on the top edge the corners make
-    assert g > 150 and r < 80 and b < 80, (b, g, r)
+    edges = []
+    for line in lines:
+        if line.get("topic") != "/xtion/rgb/image_raw/compressed":
+            continue
+        compressed = ros2.TYPESTORE.deserialize_cdr(
+            base64.b64decode(line["data"]), "sensor_msgs/msg/CompressedImage"
+        )
+        assert compressed.format == "jpeg"
+        picture = cv2.imdecode(np.asarray(compressed.data, np.uint8), cv2.IMREAD_COLOR)
+        assert picture.shape == (480, 640, 3)
+        edges.append(tuple(int(c) for c in picture[200, 320]))  # the corners' top edge
+    assert len(edges) == MESSAGES_EACH
+    assert any(g > 150 and r < 80 and b < 80 for b, g, r in edges), edges
     path = ros("/path", "nav_msgs/msg/Path")
     assert path.header.frame_id == "odom" and len(path.poses) >= 1
