@@ -163,7 +163,7 @@ def side_summary(side: Side) -> dict[str, Any]:
         "arrived": f"{len(arrived)}/{len(runs)}",
         "collisions": str(sum(r["collisions"] for r in runs)),
         "not_arrived": ", ".join(
-            f"{_name(r)} {r['outcome']}" for r in sorted(runs, key=_name) if r not in arrived
+            f"{_name(r)} {r['outcome']}" for r in sorted(runs, key=_name) if r["outcome"] != ARRIVED
         )
         or "-",
         "mean_t_goal_s": _figure(statistics.mean(times) if times else None, 1),
