@@ -266,7 +266,7 @@ def _title(scenario: Scenario, result: dict[str, Any], mixer: MixerParams) -> st
         + (f" in {ttg:.1f} s" if ttg else "")
         + f"; path {result['path_length_m']:.2f} m, min clearance "
         + (f"{clearance:.2f} m" if clearance is not None else "-"),
-        f"arrived: every tag corner within {mixer.arrive_px:g} px of s* for "
+        f"arrival means every tag corner within {mixer.arrive_px:g} px of s* for "
         f"{mixer.arrive_hold_s:g} s; the base's final pose error "
         + (f"{pose_m:.2f} m, {pose_deg:.1f}°" if pose_m is not None else "-"),
     ]
