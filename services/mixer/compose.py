@@ -14,7 +14,8 @@ A tick, in order:
 2. the goal pose's estimate (``pose_approach``);
 3. the transition of Figs. 14-15, with the spiral-entry rules hooked in (``spiral_entry_*``),
    then the leave rules (``leave_when_clear``, ``leave_the_turn``, ``leave_towards_goal``),
-   and last ``leave_with_progress``, which may hold back any leave of the circle after a loop;
+   then ``leave_with_progress``, which may hold back any leave of the circle after a loop, and
+   last ``leave_when_stuck``, which it may not: a circle that goes round nothing is no loop;
 4. the state's controller's command (the head's stop passed to the base with
    ``head_limit_to_base``; the head's target integrated on its own command with
    ``head_integrates_command``), replaced by the pose approach's while its leg runs, and the
@@ -48,6 +49,8 @@ from services.mixer.leave import (
     leave_towards_goal,
     leave_when_clear,
     leave_with_progress,
+    stuck_on_circle,
+    track_circle,
 )
 from services.mixer.limits import base_turns_for_head, head_origin, limited
 from services.mixer.model import (
@@ -94,6 +97,7 @@ BEHAVIOURS = (  # in the order a tick applies them
         lambda p: p.pose_approach and (p.leave_near_m > 0 or p.leave_aligned_deg > 0),
     ),
     Behaviour("leave_with_progress", "leave", lambda p: p.pose_approach and p.loop_radius_m > 0),
+    Behaviour("leave_when_stuck", "leave", lambda p: p.stuck_window_s > 0),
     Behaviour("pose_approach", "pose_approach", lambda p: p.pose_approach),
     Behaviour("head_limit_to_base", "limits", lambda p: p.head_limit_to_base),
     Behaviour("head_integrates_command", "limits", lambda p: p.head_integrates_command, False),
@@ -243,6 +247,11 @@ def step(
         may_leave, leaves = leave_with_progress(leaves, goal_pose, inputs.t_s, params)
         machine = machine if may_leave else 2
         leaving = leaving and may_leave
+    circle = state.circle
+    if "leave_when_stuck" in on:
+        if machine == 2 and stuck_on_circle(circle, inputs.points, inputs.t_s, params):
+            machine, leaving = 3, True
+        circle = track_circle(circle, machine, inputs.odometry, inputs.t_s, params, robot)
     pinned_since, approaching, turning, approach = None, False, False, None
     if "pose_approach" in on:
         pinned_since, approaching, turning, approach = pose_approach(
@@ -258,6 +267,7 @@ def step(
         approaching=approaching,
         turning_in_place=turning,
         leaves=leaves,
+        circle=circle,
     )
     mode = mode_of(machine)
     if mode == MODE_SPIRAL:

@@ -10,6 +10,8 @@ I/O; each is off at its thesis value.
   (:func:`leave_towards_goal`); the pose approach then drives there.
 - ``loop_radius_m``, ``loop_progress_m``, ``loop_hold_s``: a leave where the robot left before,
   no nearer the goal, is a loop; then a leave needs progress (:func:`leave_with_progress`).
+- ``stuck_window_s``, ``stuck_radius_m``, ``stuck_clear_m``: on the circle for this long in a
+  small disc with no obstacle at its middle is circling nothing: leave (:func:`stuck_on_circle`).
 """
 
 from __future__ import annotations
@@ -17,11 +19,15 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numpy as np
+
+from common.odometry import Odometry, advance_pose, base_motion
 from common.robot import Robot
 from services.mixer.approach import GoalEstimate
 from services.mixer.guard import corridor_clear
 from services.mixer.model import (
     SPIRAL_STATES,
+    CircleTrack,
     LeaveMemory,
     MixerInputs,
     MixerParams,
@@ -122,3 +128,51 @@ def leave_with_progress(
         return False, replace(memory, needs_m=needs, since_s=since)
     points = (*memory.points, here)[-params.loop_leaves_kept :]
     return True, replace(memory, points=points)
+
+
+def track_circle(
+    track: CircleTrack,
+    machine: int,
+    odometry: Odometry | None,
+    t_s: float,
+    params: MixerParams,
+    robot: Robot,
+) -> CircleTrack:
+    """The path on the circle after this tick: begun afresh whenever the robot is not on it
+    (state 2), carried by the wheels' motion, sampled every ``stuck_sample_s`` and kept over
+    the last ``stuck_window_s``."""
+    if machine != 2 or odometry is None:
+        return CircleTrack()
+    pose = track.pose
+    if track.odometry is not None:
+        pose = advance_pose(pose, *base_motion(track.odometry, odometry, robot))
+    samples = track.samples
+    if not samples or t_s - samples[-1][0] >= params.stuck_sample_s:
+        samples = (*samples, (t_s, pose[0], pose[1]))
+        start = 0
+        while t_s - samples[start][0] > params.stuck_window_s:
+            start += 1
+        samples = samples[start:]
+    return CircleTrack(pose, odometry, samples)
+
+
+def stuck_on_circle(
+    track: CircleTrack, points: np.ndarray, t_s: float, params: MixerParams
+) -> bool:
+    """Whether the robot circles nothing: on the circle for ``stuck_window_s``, every position
+    over it within ``stuck_radius_m`` of their mean, and no laser return (``points``, the
+    robot frame) within ``stuck_clear_m`` of that mean. A circle round an obstacle at d*
+    within that radius has the obstacle at its middle; where the middle is free, the spiral
+    centre hops between obstacles either side of the robot (a room of seed 101 circled in place
+    for 140 s between a chair and a table) and no leave rule acts, as none sees a way out."""
+    if not track.samples or t_s - track.samples[0][0] < params.stuck_window_s:
+        return False
+    path = np.array([sample[1:] for sample in track.samples])
+    middle = path.mean(axis=0)
+    if np.sqrt(((path - middle) ** 2).sum(axis=1)).max() >= params.stuck_radius_m:
+        return False
+    x, y, heading = track.pose
+    c, s = math.cos(heading), math.sin(heading)
+    px = x + c * points[:, 0] - s * points[:, 1] - middle[0]  # the returns in the path's frame
+    py = y + s * points[:, 0] + c * points[:, 1] - middle[1]
+    return bool(np.all(px * px + py * py >= params.stuck_clear_m**2))

@@ -85,6 +85,10 @@ class MixerParams:
     loop_progress_m: NonNegative
     loop_hold_s: NonNegative
     loop_leaves_kept: Annotated[int, Range(ge=1)]
+    stuck_window_s: NonNegative
+    stuck_radius_m: Positive
+    stuck_clear_m: NonNegative
+    stuck_sample_s: Positive
     spiral_only_before_goal: bool
     way_half_width_m: NonNegative
     spiral_needs_forward: bool
@@ -183,6 +187,17 @@ class LeaveMemory:
 
 
 @dataclass(frozen=True)
+class CircleTrack:
+    """The robot's path since it came on the circle (state 2), by its own odometry from
+    there: the pose (x, y (m), heading (rad)) from the wheels, their last reading, and the
+    positions sampled every ``stuck_sample_s`` as (t (s), x, y), the latest window's only."""
+
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    odometry: Odometry | None = None
+    samples: tuple[tuple[float, float, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class MixerState:
     state: int = 0
     last_ibvs: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -203,6 +218,7 @@ class MixerState:
     )
     reversed_m: float = 0.0  # commanded backwards beyond where the base last drove forward to
     leaves: LeaveMemory = field(default_factory=LeaveMemory)  # where it left the circle
+    circle: CircleTrack = field(default_factory=CircleTrack)  # its path on the circle
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,7 @@ from common.robot import load_robot
 from common.topics import MODE_IBVS
 from services.mixer.compose import active_behaviours, step
 from services.mixer.guard import scan_points
+from services.mixer.leave import stuck_on_circle
 from services.mixer.model import (
     PARAMS_FILE,
     Goal,
@@ -224,9 +225,17 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             dt_s(),
             stale(stamp_ns),
         )
-        needs_before = latest.state.leaves.needs_m
-        latest.state, out = step(latest.state, inputs, params, goal, robot)
-        needs = latest.state.leaves.needs_m
+        before = latest.state
+        latest.state, out = step(before, inputs, params, goal, robot)
+        left = before.state == 2 and out.state == 3
+        if left and stuck_on_circle(before.circle, inputs.points, inputs.t_s, params):
+            log.info(
+                "stuck at t=%.3f s: %.0f s on the circle within %.2f m of a free place; left",
+                inputs.t_s,
+                params.stuck_window_s,
+                params.stuck_radius_m,
+            )
+        needs_before, needs = before.leaves.needs_m, latest.state.leaves.needs_m
         if needs is not None and needs != needs_before:
             log.info(
                 "a loop at t=%.3f s: the circle is left again only nearer the goal than %.2f m",

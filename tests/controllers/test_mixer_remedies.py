@@ -27,10 +27,16 @@ from services.mixer.approach import (
 )
 from services.mixer.compose import step, transition
 from services.mixer.guard import forward_blocked, in_corridor, scan_points, way_clear
-from services.mixer.leave import leave_with_progress, position_at_goal
+from services.mixer.leave import (
+    leave_with_progress,
+    position_at_goal,
+    stuck_on_circle,
+    track_circle,
+)
 from services.mixer.limits import MAX_TICK_GAP, base_turns_for_head
 from services.mixer.model import (
     PARAMS_FILE,
+    CircleTrack,
     Goal,
     LeaveMemory,
     MixerInputs,
@@ -678,3 +684,80 @@ def test_a_loop_keeps_the_robot_on_the_circle_in_the_default_profile_only() -> N
     assert (out.state, held.approaching) == (2, False) and held.leaves.needs_m is not None
     no_rule = params.replace(DEFAULT, loop_radius_m=0.0)
     assert step(state, tick, no_rule, GOAL, ROBOT)[1].state == 3
+
+
+def wheels_on_circle(radius_m: float, v_mps: float, t_s: float) -> Odometry:
+    """The wheel angles after driving ``t_s`` at ``v_mps`` round a circle of ``radius_m``
+    (turning left)."""
+    omega = v_mps / radius_m
+    half = omega * ROBOT.wheel_separation_m / 2
+    return Odometry(
+        (v_mps - half) * t_s / ROBOT.wheel_radius_m, (v_mps + half) * t_s / ROBOT.wheel_radius_m
+    )
+
+
+def drive_circle(radius_m: float, seconds: float, machine: int = 2) -> CircleTrack:
+    """The path tracked while the base drives a circle at the spiral's 0.2 m/s, ticks of 0.01 s."""
+    track = CircleTrack()
+    for k in range(int(seconds * 100) + 1):
+        t = k / 100
+        track = track_circle(track, machine, wheels_on_circle(radius_m, 0.2, t), t, DEFAULT, ROBOT)
+    return track
+
+
+def test_the_circle_is_tracked_by_the_wheels_sampled_and_kept_over_its_window() -> None:
+    track = drive_circle(0.5, 40.0)
+    # the pose from the wheels lies on the circle of 0.5 m about (0, 0.5), turned by v·t/r
+    x, y, heading = track.pose
+    assert math.hypot(x, y - 0.5) == pytest.approx(0.5, abs=1e-6)
+    assert heading == pytest.approx(0.2 * 40.0 / 0.5, abs=1e-6)
+    times = [sample[0] for sample in track.samples]
+    assert times[-1] == pytest.approx(40.0)
+    assert times[-1] - times[0] <= DEFAULT.stuck_window_s
+    assert np.diff(times) == pytest.approx(DEFAULT.stuck_sample_s)
+    # off the circle (any state but 2) or without wheels, the path starts again
+    assert track_circle(track, 3, Odometry(0.0, 0.0), 40.01, DEFAULT, ROBOT) == CircleTrack()
+    assert track_circle(track, 2, None, 40.01, DEFAULT, ROBOT) == CircleTrack()
+
+
+def seen_from(track: CircleTrack, point: tuple[float, float]) -> np.ndarray:
+    """A return at ``point`` of the path's frame, in the robot frame at the path's end."""
+    x, y, heading = track.pose
+    dx, dy = point[0] - x, point[1] - y
+    c, s = math.cos(heading), math.sin(heading)
+    return np.array([[c * dx + s * dy, -s * dx + c * dy]])
+
+
+def test_a_small_circle_round_nothing_is_stuck_one_round_an_obstacle_is_not() -> None:
+    window, none = DEFAULT.stuck_window_s, np.zeros((0, 2))
+    in_place = drive_circle(0.4, window)  # circling free space: the robot turns about itself
+    assert stuck_on_circle(in_place, none, window, DEFAULT)
+    too_soon = drive_circle(0.4, window - 1.0)
+    assert not stuck_on_circle(too_soon, none, window - 1.0, DEFAULT)
+    # a return near the middle: the circle goes round it
+    assert not stuck_on_circle(in_place, seen_from(in_place, (0.0, 0.5)), window, DEFAULT)
+    assert stuck_on_circle(in_place, seen_from(in_place, (0.0, 1.4)), window, DEFAULT)
+    # round a post 0.1 m in radius at d* = 0.75 m: a circle of 0.85 m, the post at its middle
+    round_a_post = drive_circle(0.1 + 0.75, window)
+    post = seen_from(round_a_post, (0.0, 0.85 - 0.1))
+    assert not stuck_on_circle(round_a_post, post, window, DEFAULT)
+    # a wide circle is never stuck, free middle or not
+    assert not stuck_on_circle(drive_circle(1.2, window), none, window, DEFAULT)
+    assert not stuck_on_circle(CircleTrack(), none, window, DEFAULT)
+
+
+def test_stuck_on_the_circle_leaves_even_after_a_loop_in_the_default_profile_only() -> None:
+    """A loop holds the robot on the circle (the test above); stuck there, it leaves for the
+    goal all the same, and the path starts again. The thesis profile has no such rule."""
+    window = DEFAULT.stuck_window_s
+    odometry = wheels_on_circle(0.4, 0.2, window)
+    goal_pose = GoalEstimate((3.0, 1.5, 0.5), odometry)
+    held = LeaveMemory(points=(position_at_goal(goal_pose),), needs_m=0.5, since_s=window - 1)
+    state = MixerState(state=2, goal_pose=goal_pose, leaves=held, circle=drive_circle(0.4, window))
+    tick = replace(inputs(window + 0.01, (0.75, math.pi / 2), 1, head=0.5), odometry=odometry)
+    new, out = step(state, tick, DEFAULT, GOAL, ROBOT)
+    assert (out.state, new.approaching, new.circle) == (3, True, CircleTrack())
+    no_rule = params.replace(DEFAULT, stuck_window_s=0.0)
+    assert step(state, tick, no_rule, GOAL, ROBOT)[1].state == 2
+    thesis = params.load(MixerParams, PARAMS_FILE, {"criterion": "fixed"}, "thesis")
+    assert thesis.stuck_window_s == 0
