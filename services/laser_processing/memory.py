@@ -13,7 +13,7 @@ the field, what the laser does not see is not there. Pure, no I/O.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from common.odometry import Odometry, base_motion, move_point
 from common.robot import Robot
@@ -58,18 +58,51 @@ def recall(
     margin_rad: float,
     robot: Robot,
     max_beyond_rad: float = math.pi,
+    nearer_than_seen: bool = False,
 ) -> tuple[ObstacleMemory, Point | None, int]:
     """(memory, O_s to publish, count): what the scan found, else the remembered O_s while
     it is out of the laser's view, no more than ``max_beyond_rad`` past its edge (one well
-    behind the robot is no reason to turn), and younger than ``memory_s`` (0: no memory)."""
+    behind the robot is no reason to turn), and younger than ``memory_s`` (0: no memory).
+
+    With ``nearer_than_seen`` the remembered O_s also wins over a found one farther away: the
+    nearest obstacle gone behind the field of view is still the nearest, and a spiral that
+    turned it out of sight must not jump to the next obstacle in view, metres off on the other
+    side, and circle that the other way round (seed 137's room_013). It then holds wherever
+    behind the robot it lies (``max_beyond_rad`` is for a scan that finds nothing): nearer
+    than d*, the spiral's law turns the base to put the obstacle straight behind it. It keeps
+    the time it was last seen, so it is given up after ``memory_s`` all the same."""
     if seen is not None:
+        carried = (
+            _carried(memory, t_s, odometry, memory_s, margin_rad, robot, math.pi)
+            if nearer_than_seen
+            else None
+        )
+        if carried is not None and math.hypot(*carried) < math.hypot(*seen):
+            return replace(memory, point=carried, odometry=odometry), carried, count
         return ObstacleMemory(seen, count, t_s, odometry), seen, count
-    if memory.point is None or memory_s <= 0 or t_s - memory.seen_s > memory_s:
+    carried = _carried(memory, t_s, odometry, memory_s, margin_rad, robot, max_beyond_rad)
+    if carried is None:
         return ObstacleMemory(), None, 0
+    return replace(memory, point=carried, odometry=odometry), carried, memory.count
+
+
+def _carried(
+    memory: ObstacleMemory,
+    t_s: float,
+    odometry: Odometry | None,
+    memory_s: float,
+    margin_rad: float,
+    robot: Robot,
+    max_beyond_rad: float,
+) -> Point | None:
+    """The remembered O_s moved along the base's motion since, while it is younger than
+    ``memory_s`` and out of the laser's view by no more than ``max_beyond_rad``; else None."""
+    if memory.point is None or memory_s <= 0 or t_s - memory.seen_s > memory_s:
+        return None
     point = memory.point
     if odometry is not None and memory.odometry is not None:
         point = move_point(point, *base_motion(memory.odometry, odometry, robot))
     beyond = beyond_laser_view_rad(point, robot)
     if in_laser_view(point, robot, margin_rad) or beyond > max_beyond_rad:
-        return ObstacleMemory(), None, 0
-    return ObstacleMemory(point, memory.count, memory.seen_s, odometry), point, memory.count
+        return None
+    return point

@@ -152,6 +152,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
             margin_rad,
             robot,
             math.radians(params.memory_max_beyond_deg),
+            params.memory_nearer_than_seen,
         )
         d, theta = (
             (math.hypot(*os_point), math.atan2(os_point[1], os_point[0]))

@@ -97,6 +97,7 @@ class LaserParams:
     memory_s: NonNegative
     memory_fov_margin_deg: Degrees
     memory_max_beyond_deg: Degrees
+    memory_nearer_than_seen: bool
     depth_fusion: bool
     depth_height_margin_m: Positive
     depth_stride_px: PositiveInt

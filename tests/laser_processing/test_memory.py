@@ -44,3 +44,27 @@ def test_memory_fades_and_the_thesis_has_none() -> None:
     memory, _, _ = recall(ObstacleMemory(), (0.0, 0.75), 1, 0.0, start, 3.0, MARGIN, ROBOT)
     assert recall(memory, None, 0, 3.5, behind, 3.0, MARGIN, ROBOT)[1] is None
     assert recall(memory, None, 0, 0.5, behind, 0.0, MARGIN, ROBOT)[1] is None
+
+
+def test_the_nearest_obstacle_gone_behind_wins_over_a_farther_one_in_view() -> None:
+    """Seed 137's room_013: the spiral, nearer than d*, turned a cylinder 0.6 m off to straight
+    behind the robot, and O_s jumped to a table 2.9 m off on the other side."""
+    start = Odometry(0.0, 0.0)
+    memory, _, _ = recall(
+        ObstacleMemory(), (0.0, 0.6), 1, 0.0, start, 1.0, MARGIN, ROBOT, nearer_than_seen=True
+    )
+    behind = turned(start, -math.radians(80))  # the cylinder at 170°, 60° past the laser's edge
+    far = (-0.5, -2.85)  # in view, at -100°
+    memory, point, count = recall(
+        memory, far, 2, 0.5, behind, 1.0, MARGIN, ROBOT, math.radians(30), nearer_than_seen=True
+    )
+    assert math.degrees(math.atan2(point[1], point[0])) == pytest.approx(170.0, abs=0.5)
+    assert count == 2
+    # without the rule, or once the memory is older than memory_s, what the scan found
+    assert recall(memory, far, 2, 0.6, behind, 1.0, MARGIN, ROBOT, math.radians(30))[1] == far
+    late = recall(memory, far, 2, 1.1, behind, 1.0, MARGIN, ROBOT, nearer_than_seen=True)
+    assert late[1] == far
+    # a found obstacle nearer than the remembered one is the nearest
+    near = (0.5, 0.0)
+    nearer = recall(memory, near, 2, 0.6, behind, 1.0, MARGIN, ROBOT, nearer_than_seen=True)
+    assert nearer[1] == near
