@@ -13,7 +13,7 @@ the field, what the laser does not see is not there. Pure, no I/O.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from common.odometry import Odometry, base_motion, move_point
 from common.robot import Robot
@@ -23,13 +23,17 @@ Point = tuple[float, float]
 
 @dataclass(frozen=True)
 class ObstacleMemory:
-    """The last O_s (robot frame, m) as it moves with the base, the obstacle count then, when
-    it was last seen (s) and the wheel angles it was last moved to."""
+    """The last O_s the scan found (robot frame, m) as it moves with the base, the obstacle
+    count then, when it was found (s) and the wheel angles both points were last moved to; and
+    with ``nearer_than_seen`` the nearest O_s gone out of view, held against farther ones found
+    since, and when it was last found."""
 
     point: Point | None = None
     count: int = 0
     seen_s: float = -math.inf
     odometry: Odometry | None = None
+    held: Point | None = None
+    held_s: float = -math.inf
 
 
 def beyond_laser_view_rad(point: Point, robot: Robot) -> float:
@@ -64,30 +68,57 @@ def recall(
     it is out of the laser's view, no more than ``max_beyond_rad`` past its edge (one well
     behind the robot is no reason to turn), and younger than ``memory_s`` (0: no memory).
 
-    With ``nearer_than_seen`` the remembered O_s also wins over a found one farther away: the
-    nearest obstacle gone behind the field of view is still the nearest, and a spiral that
-    turned it out of sight must not jump to the next obstacle in view, metres off on the other
-    side, and circle that the other way round (seed 137's room_013). It then holds wherever
-    behind the robot it lies (``max_beyond_rad`` is for a scan that finds nothing): nearer
-    than d*, the spiral's law turns the base to put the obstacle straight behind it. It keeps
-    the time it was last seen, so it is given up after ``memory_s`` all the same."""
-    if seen is not None:
-        carried = (
-            _carried(memory, t_s, odometry, memory_s, margin_rad, robot, math.pi)
-            if nearer_than_seen
-            else None
+    With ``nearer_than_seen`` a remembered O_s gone out of view is also held against one the
+    scan finds farther away on the robot's other side: the spiral latched its sense (α*'s sign)
+    on entry, and a centre that jumps from the left to the right turns the circle round. The
+    spiral's law, nearer than d*, turns the base to put its obstacle straight behind; the
+    scan then found a table 2.9 m off on the other side, and the robot circled back and forth
+    for 150 s (seed 137's room_013). Held wherever behind the robot it lies, for ``memory_s``
+    from when it was last found. The last O_s found is remembered beside it as before, so a
+    scan that then finds nothing still has that; and one found on the same side (the same
+    obstacle's part still in view) is taken as ever."""
+
+    def carry(point: Point | None, found_s: float, beyond_rad: float) -> Point | None:
+        return _carried(
+            point, found_s, memory.odometry, t_s, odometry, memory_s, margin_rad, robot, beyond_rad
         )
-        if carried is not None and math.hypot(*carried) < math.hypot(*seen):
-            return replace(memory, point=carried, odometry=odometry), carried, count
-        return ObstacleMemory(seen, count, t_s, odometry), seen, count
-    carried = _carried(memory, t_s, odometry, memory_s, margin_rad, robot, max_beyond_rad)
-    if carried is None:
+
+    held, held_s = None, -math.inf
+    if nearer_than_seen:
+        candidates = [(memory.held, memory.held_s)]
+        if seen is not None:
+            candidates.append((memory.point, memory.seen_s))
+        for point, found_s in candidates:
+            carried = carry(point, found_s, math.pi)
+            if carried is not None and (held is None or _norm(carried) < _norm(held)):
+                held, held_s = carried, found_s
+    if seen is not None:
+        if held is not None and not (_norm(held) < _norm(seen) and _other_sides(held, seen)):
+            held, held_s = None, -math.inf
+        kept = ObstacleMemory(seen, count, t_s, odometry, held, held_s)
+        return kept, seen if held is None else held, count
+    last = carry(memory.point, memory.seen_s, max_beyond_rad)
+    kept = ObstacleMemory(last, memory.count, memory.seen_s, odometry, held, held_s)
+    if held is not None and (last is None or _norm(held) < _norm(last)):
+        return kept, held, memory.count
+    if last is None:
         return ObstacleMemory(), None, 0
-    return replace(memory, point=carried, odometry=odometry), carried, memory.count
+    return kept, last, memory.count
+
+
+def _norm(point: Point) -> float:
+    return math.hypot(*point)
+
+
+def _other_sides(a: Point, b: Point) -> bool:
+    """Whether ``a`` and ``b`` lie on opposite sides of the robot's heading (left, right)."""
+    return (a[1] > 0) != (b[1] > 0)
 
 
 def _carried(
-    memory: ObstacleMemory,
+    point: Point | None,
+    found_s: float,
+    moved_at: Odometry | None,
     t_s: float,
     odometry: Odometry | None,
     memory_s: float,
@@ -95,13 +126,13 @@ def _carried(
     robot: Robot,
     max_beyond_rad: float,
 ) -> Point | None:
-    """The remembered O_s moved along the base's motion since, while it is younger than
-    ``memory_s`` and out of the laser's view by no more than ``max_beyond_rad``; else None."""
-    if memory.point is None or memory_s <= 0 or t_s - memory.seen_s > memory_s:
+    """``point``, found at ``found_s`` and last moved at the wheel angles ``moved_at``, moved
+    along the base's motion to ``odometry``, while it is younger than ``memory_s`` and out of
+    the laser's view by no more than ``max_beyond_rad``; else None."""
+    if point is None or memory_s <= 0 or t_s - found_s > memory_s:
         return None
-    point = memory.point
-    if odometry is not None and memory.odometry is not None:
-        point = move_point(point, *base_motion(memory.odometry, odometry, robot))
+    if odometry is not None and moved_at is not None:
+        point = move_point(point, *base_motion(moved_at, odometry, robot))
     beyond = beyond_laser_view_rad(point, robot)
     if in_laser_view(point, robot, margin_rad) or beyond > max_beyond_rad:
         return None

@@ -46,7 +46,7 @@ def test_memory_fades_and_the_thesis_has_none() -> None:
     assert recall(memory, None, 0, 0.5, behind, 0.0, MARGIN, ROBOT)[1] is None
 
 
-def test_the_nearest_obstacle_gone_behind_wins_over_a_farther_one_in_view() -> None:
+def test_the_nearest_obstacle_gone_behind_wins_over_a_farther_one_on_the_other_side() -> None:
     """Seed 137's room_013: the spiral, nearer than d*, turned a cylinder 0.6 m off to straight
     behind the robot, and O_s jumped to a table 2.9 m off on the other side."""
     start = Odometry(0.0, 0.0)
@@ -64,7 +64,41 @@ def test_the_nearest_obstacle_gone_behind_wins_over_a_farther_one_in_view() -> N
     assert recall(memory, far, 2, 0.6, behind, 1.0, MARGIN, ROBOT, math.radians(30))[1] == far
     late = recall(memory, far, 2, 1.1, behind, 1.0, MARGIN, ROBOT, nearer_than_seen=True)
     assert late[1] == far
+    # one found on the same side is that obstacle's part still in view, or another there: as ever
+    same_side = (-0.5, 2.85)
+    taken = recall(memory, same_side, 2, 0.6, behind, 1.0, MARGIN, ROBOT, nearer_than_seen=True)
+    assert taken[1] == same_side
     # a found obstacle nearer than the remembered one is the nearest
     near = (0.5, 0.0)
     nearer = recall(memory, near, 2, 0.6, behind, 1.0, MARGIN, ROBOT, nearer_than_seen=True)
     assert nearer[1] == near
+
+
+def test_while_one_is_held_the_last_found_is_remembered_too() -> None:
+    """Held against a farther O_s, the nearer one must not stand for the scans' own memory: once
+    it is given up, a scan that finds nothing still has the last O_s found (seed 137's
+    room_020, where a first form of the hold dropped the box being circled)."""
+    start = Odometry(0.0, 0.0)
+    memory, _, _ = recall(
+        ObstacleMemory(), (0.0, 0.6), 1, 0.0, start, 1.0, MARGIN, ROBOT, nearer_than_seen=True
+    )
+    behind = turned(start, -math.radians(80))
+    far = (-0.5, -2.85)
+    memory, _, _ = recall(memory, far, 2, 0.5, behind, 1.0, MARGIN, ROBOT, nearer_than_seen=True)
+    # the base turns left by 20°: the farther one goes just past the field's edge, and the
+    # held one, found at t = 0, is older than memory_s at t = 1.2
+    memory, point, count = recall(
+        memory,
+        None,
+        0,
+        1.2,
+        turned(behind, math.radians(20)),
+        1.0,
+        MARGIN,
+        ROBOT,
+        math.radians(30),
+        nearer_than_seen=True,
+    )
+    assert count == 2
+    assert math.hypot(*point) == pytest.approx(math.hypot(*far), abs=1e-6)
+    assert not in_laser_view(point, ROBOT, MARGIN)
