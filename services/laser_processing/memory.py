@@ -106,6 +106,23 @@ def recall(
     return kept, last, memory.count
 
 
+def side_to_hold(
+    last: Point | None,
+    last_wheels: Odometry | None,
+    wheels: Odometry | None,
+    robot: Robot,
+    in_place_m: float,
+) -> int:
+    """The side (+1 left, -1 right) of the last O_s published, for ``spiral_center``'s
+    ``prefer_side``, while the base turns in place: it went less than ``in_place_m`` forward or
+    back since then (its wheels at ``last_wheels``, now ``wheels``); else 0, no side held."""
+    if last is None or last_wheels is None or wheels is None:
+        return 0
+    if abs(base_motion(last_wheels, wheels, robot)[0]) >= in_place_m:
+        return 0
+    return 1 if last[1] > 0 else -1
+
+
 def _norm(point: Point) -> float:
     return math.hypot(*point)
 

@@ -29,7 +29,7 @@ from common.odometry import Odometry
 from common.robot import load_robot
 from services.laser_processing.depth import PointMemory, fold_depth, fused_ranges
 from services.laser_processing.leg_tops import fold_leg_tops
-from services.laser_processing.memory import ObstacleMemory, recall
+from services.laser_processing.memory import ObstacleMemory, Point, recall, side_to_hold
 from services.laser_processing.processing import (
     PARAMS_FILE,
     LaserParams,
@@ -75,6 +75,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     pan: list[float] = []
     depth_image: list[Image] = []  # the latest depth image, not yet folded into memory
     memory = [ObstacleMemory()]
+    published: list[tuple[Point | None, Odometry | None]] = [(None, None)]  # O_s, the wheels
     depth_memory = [PointMemory()]
     leg_memory = [PointMemory()]
 
@@ -139,8 +140,15 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     def process() -> None:
         scan = fused(latest[0])
         fused_out.put(scan)
+        now = wheels[0] if wheels else None
+        side = side_to_hold(*published[0], now, robot, params.side_hold_in_place_m)
         found = spiral_center(
-            scan.ranges, scan.angle_min, scan.angle_increment, params, robot.laser_x_m
+            scan.ranges,
+            scan.angle_min,
+            scan.angle_increment,
+            params,
+            robot.laser_x_m,
+            prefer_side=side,
         )
         memory[0], os_point, count = recall(
             memory[0],
@@ -154,6 +162,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
             math.radians(params.memory_max_beyond_deg),
             params.memory_nearer_than_seen,
         )
+        published[0] = (os_point, now)
         d, theta = (
             (math.hypot(*os_point), math.atan2(os_point[1], os_point[0]))
             if (os_point is not None)
@@ -174,6 +183,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         pan.clear()
         depth_image.clear()
         memory[0] = ObstacleMemory()
+        published[0] = (None, None)
         depth_memory[0] = PointMemory()
         leg_memory[0] = PointMemory()
 

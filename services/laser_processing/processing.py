@@ -98,6 +98,8 @@ class LaserParams:
     memory_fov_margin_deg: Degrees
     memory_max_beyond_deg: Degrees
     memory_nearer_than_seen: bool
+    side_hold_m: NonNegative
+    side_hold_in_place_m: NonNegative
     depth_fusion: bool
     depth_height_margin_m: Positive
     depth_stride_px: PositiveInt
@@ -433,6 +435,7 @@ def spiral_center(
     params: LaserParams | None = None,
     laser_x_m: float | None = None,
     footprint_radius_m: float | None = None,
+    prefer_side: int = 0,
 ) -> SpiralCenter:
     """O_c, O_b, O_p and O_s on the nearest obstacle of one scan (§3.1 steps 1–7).
 
@@ -469,7 +472,7 @@ def spiral_center(
     members = (obstacle == obstacle[last_nearest]).nonzero()[0]
     ox, oy, od = x[members], y[members], dist[members]
 
-    i = int(od.argmin())  # step 6
+    i = held_side(oy, od, int(od.argmin()), prefer_side, p.side_hold_m)  # step 6
     oc = (float(ox[i]), float(oy[i]))
     radius = p.barycentre_radius_m if p.barycentre == "local" else None
     ob = barycentre(ox, oy, oc, radius)
@@ -478,6 +481,20 @@ def spiral_center(
     points = np.empty((members.size, 2))
     points[:, 0], points[:, 1] = ox, oy
     return SpiralCenter(oc, ob, op, os_, n_obstacles, _frozen(points))
+
+
+def held_side(oy: np.ndarray, od: np.ndarray, nearest: int, side: int, hold_m: float) -> int:
+    """O_c's index: the nearest point, or with ``side`` (+1 left, -1 right, 0 none) the
+    nearest on that side while it is within ``hold_m`` of the nearest. Turning in place at an
+    obstacle's corner, the nearest point swaps sides at every few degrees, the spiral's turn
+    with it, and the base rocks on the spot (seed 7's room_067)."""
+    if side == 0 or hold_m <= 0 or (oy[nearest] > 0) == (side > 0):
+        return nearest
+    on_side = ((oy > 0) == (side > 0)).nonzero()[0]
+    if on_side.size == 0:
+        return nearest
+    best = int(on_side[od[on_side].argmin()])
+    return best if od[best] <= od[nearest] + hold_m else nearest
 
 
 def spiral_centre_of(oc: Point, ob: Point, op: Point, footprint_radius_m: float) -> Point:

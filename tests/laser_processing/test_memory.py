@@ -6,7 +6,7 @@ import pytest
 
 from common.odometry import Odometry
 from common.robot import load_robot
-from services.laser_processing.memory import ObstacleMemory, in_laser_view, recall
+from services.laser_processing.memory import ObstacleMemory, in_laser_view, recall, side_to_hold
 
 ROBOT = load_robot()
 MARGIN = math.radians(5.0)
@@ -102,3 +102,16 @@ def test_while_one_is_held_the_last_found_is_remembered_too() -> None:
     assert count == 2
     assert math.hypot(*point) == pytest.approx(math.hypot(*far), abs=1e-6)
     assert not in_laser_view(point, ROBOT, MARGIN)
+
+
+def test_the_side_is_held_only_while_the_base_turns_in_place() -> None:
+    start = Odometry(0.0, 0.0)
+    spun = turned(start, math.radians(10))
+    step = 0.01 / ROBOT.wheel_radius_m  # both wheels 1 cm forward
+    ahead = Odometry(start.left_rad + step, start.right_rad + step)
+    assert side_to_hold((0.3, 0.2), start, spun, ROBOT, 0.005) == 1
+    assert side_to_hold((0.3, -0.2), start, spun, ROBOT, 0.005) == -1
+    assert side_to_hold((0.3, 0.2), start, ahead, ROBOT, 0.005) == 0
+    assert side_to_hold((0.3, 0.2), start, ahead, ROBOT, 0.02) == 1
+    assert side_to_hold(None, start, spun, ROBOT, 0.005) == 0
+    assert side_to_hold((0.3, 0.2), None, spun, ROBOT, 0.005) == 0

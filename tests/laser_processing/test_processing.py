@@ -4,6 +4,7 @@ by one, and the edge cases: synthetic scans by exact ray casting (``scans.py``).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -525,3 +526,43 @@ def test_a_scan_of_zeros_is_blinded_but_open_space_is_not() -> None:
     some[300] = 2.0
     assert not blinded(some, p)
     assert not blinded(np.full(666, np.nan, np.float32), p)
+
+
+# The robot inside a U: side walls 0.31 m to its left and 0.33 m to its right, a wall ahead.
+U_SHAPE = polyline([(-0.1, 0.31), (0.5, 0.31), (0.5, -0.33), (-0.1, -0.33)])
+
+
+def test_side_hold_keeps_oc_on_the_last_side_while_it_is_nearly_as_near():
+    """Turning in place in a corner, O_c stays on the side O_s was on while a point there is
+    within side_hold_m of the nearest; beyond that, the nearest."""
+    ranges = scan(U_SHAPE)
+
+    def oc(hold_m: float, side: int = 0):
+        params = replace(load_params(), side_hold_m=hold_m)
+        return spiral_center(
+            ranges, LASER.angle_min, LASER.angle_increment, params, LASER.x_m, prefer_side=side
+        ).oc
+
+    nearest, right = oc(0.05), oc(1.0, side=-1)
+    assert nearest[1] > 0 and right[1] < 0  # the left wall is the nearer
+    margin = norm(right) - norm(nearest)
+    assert 0.005 < margin < 0.05
+    assert oc(0.05, side=-1) == right
+    assert oc(margin / 2, side=-1) == nearest
+    assert oc(0.05, side=1) == nearest
+
+
+def test_side_hold_off_or_with_no_point_on_that_side_is_the_nearest():
+    params = replace(load_params(), side_hold_m=0.05)
+    ranges = scan([Circle((0.9, 0.4), 0.2)])  # a cylinder ahead on the left, nothing right
+    free = spiral_center(ranges, LASER.angle_min, LASER.angle_increment, params, LASER.x_m)
+    held = spiral_center(
+        ranges, LASER.angle_min, LASER.angle_increment, params, LASER.x_m, prefer_side=-1
+    )
+    assert held.oc == free.oc
+    off = replace(params, side_hold_m=0.0)
+    u = scan(U_SHAPE)
+    assert (
+        spiral_center(u, LASER.angle_min, LASER.angle_increment, off, LASER.x_m, prefer_side=-1).oc
+        == spiral_center(u, LASER.angle_min, LASER.angle_increment, off, LASER.x_m).oc
+    )
