@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -25,6 +26,7 @@ from deploy.launch import client_config
 from services.ros2_gateway import node as gateway_node
 
 WAIT_S = 10.0
+RETRY_S = 0.5  # put again after this long without the sample
 SCAN = next(t for t in ROBOT_TOPICS if t.name == "scan")
 CMD_VEL = next(t for t in ROBOT_TOPICS if t.name == "cmd_vel")
 
@@ -78,6 +80,20 @@ def received(client: zenoh.Session, key: str) -> queue.Queue:
     return samples
 
 
+def put_until_received(samples: queue.Queue, put: Callable[[], None]) -> zenoh.Sample:
+    """The first sample that ``put`` brings, putting again until one comes (within WAIT_S): a
+    subscriber declared a moment ago may not yet be known where the gateway publishes, and a
+    sample put before that is not sent."""
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline:
+        put()
+        try:
+            return samples.get(timeout=RETRY_S)
+        except queue.Empty:
+            continue
+    raise AssertionError(f"nothing came within {WAIT_S} s")
+
+
 def test_rmw_zenoh_mode_speaks_as_an_rmw_zenoh_node(gateway, client, namespace) -> None:
     node = gateway("rmw_zenoh")
     layout = ros2_wire.Layout("rmw_zenoh", 0, "/bot")
@@ -119,15 +135,16 @@ def test_rmw_zenoh_mode_speaks_as_an_rmw_zenoh_node(gateway, client, namespace) 
 def test_bridge_mode_uses_the_bridges_keys_and_bare_cdr(gateway, client, namespace) -> None:
     gateway("bridge")
     ours = received(client, TOPICS["scan"].key(namespace))
-    client.declare_publisher("robot/bot/scan_raw").put(ros2.serialize(scan()))
-    assert ours.get(timeout=WAIT_S).payload.to_bytes() == scan().encode()
+    robot_scan = client.declare_publisher("robot/bot/scan_raw")
+    sample = put_until_received(ours, lambda: robot_scan.put(ros2.serialize(scan())))
+    assert sample.payload.to_bytes() == scan().encode()
     robot = received(client, "robot/bot/head_controller/command")
     head = TOPICS["head_command"]
     command = JointTrajectory(
         Header.at(4_000_000_000), ["head_1_joint"], [JointTrajectoryPoint([0.3], [], Time(0, 10))]
     )
-    client.declare_publisher(head.key(namespace)).put(command.encode())
-    sample = robot.get(timeout=WAIT_S)
+    ours_head = client.declare_publisher(head.key(namespace))
+    sample = put_until_received(robot, lambda: ours_head.put(command.encode()))
     assert sample.attachment is None
     assert ros2.deserialize(sample.payload.to_bytes(), JointTrajectory).encode() == command.encode()
 
