@@ -75,7 +75,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
     pan: list[float] = []
     depth_image: list[Image] = []  # the latest depth image, not yet folded into memory
     memory = [ObstacleMemory()]
-    published: list[tuple[Point | None, Odometry | None]] = [(None, None)]  # O_s, the wheels
+    last_os: list[Point | None] = [None]  # the O_s last published (its wheels: memory's)
     depth_memory = [PointMemory()]
     leg_memory = [PointMemory()]
 
@@ -141,7 +141,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         scan = fused(latest[0])
         fused_out.put(scan)
         now = wheels[0] if wheels else None
-        side = side_to_hold(*published[0], now, robot, params.side_hold_in_place_m)
+        side = side_to_hold(last_os[0], memory[0].odometry, now, robot, params.side_hold_in_place_m)
         found = spiral_center(
             scan.ranges,
             scan.angle_min,
@@ -162,7 +162,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
             math.radians(params.memory_max_beyond_deg),
             params.memory_nearer_than_seen,
         )
-        published[0] = (os_point, now)
+        last_os[0] = os_point
         d, theta = (
             (math.hypot(*os_point), math.atan2(os_point[1], os_point[0]))
             if (os_point is not None)
@@ -183,7 +183,7 @@ def build(node: Node, params: LaserParams, args: argparse.Namespace) -> None:
         pan.clear()
         depth_image.clear()
         memory[0] = ObstacleMemory()
-        published[0] = (None, None)
+        last_os[0] = None
         depth_memory[0] = PointMemory()
         leg_memory[0] = PointMemory()
 
