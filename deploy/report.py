@@ -27,6 +27,7 @@ CONTROLLER_COLOURS = {  # every MixerOutput.controller: a path segment left out 
     "ibvs": "tab:blue",
     "spiral": "tab:orange",
     "search": "tab:purple",
+    "gap": "tab:pink",
     "stale": "tab:red",
     "stop": "tab:gray",
 }

@@ -65,6 +65,7 @@ from deploy.run import (
 )
 from deploy.run import outcome_of as robot_outcome
 from deploy.services import CONTROLLERS
+from services.mixer.gap import patience_of
 from sim_bridge.node import robot_namespaces, wait_alive
 from sim_bridge.rooms import check_placement, room_toml
 from sim_bridge.scenario import RobotEntry, Scenario, ScenarioError, parse_scenario, resolve
@@ -107,6 +108,13 @@ def one_robot_view(scenario: Scenario, entry: RobotEntry) -> Scenario:
     return replace(scenario, robots=(RobotEntry("", entry.start, entry.target),))
 
 
+def robot_mixer_overrides(name: str, overrides: list[str]) -> list[str]:
+    """A robot's mixer overrides: its ``gap_patience`` drawn from its name (two robots that
+    meet in a gap must not yield at the same tick; services/mixer/gap.py), then the
+    command line's, which win."""
+    return [f"gap_patience={patience_of(name)!r}", *overrides]
+
+
 def pipeline_commands(
     config: RunConfig, scenario: Scenario, connect: str, overrides: list[str]
 ) -> tuple[list[str], dict[str, dict[str, list[str]]]]:
@@ -131,6 +139,7 @@ def pipeline_commands(
     ):
         target = config.out / entry.name / TARGET_FILE
         extra = pipeline_flags(str(target), by_service)
+        own = {**by_service, "mixer": robot_mixer_overrides(entry.name, by_service["mixer"])}
         pipelines[entry.name] = {
             name: service_command(
                 name,
@@ -138,7 +147,7 @@ def pipeline_commands(
                 ns,
                 config.clock,
                 config.profile,
-                by_service[name],
+                own[name],
                 extra[name],
                 parent_pid=os.getpid(),
             )[len(SERVICE_ENTRY) + 1 :]

@@ -43,6 +43,7 @@ from services.mixer.criteria import (
 )
 from services.mixer.entry import near_enough, obstacle_closing, out_of_the_way, stands_still
 from services.mixer.fresh_features import fresh_ibvs_command
+from services.mixer.gap import find_gap_way, gap_command, held
 from services.mixer.guard import guarded
 from services.mixer.leave import (
     leave_the_turn,
@@ -56,6 +57,7 @@ from services.mixer.limits import base_turns_for_head, head_origin, limited
 from services.mixer.model import (
     NO_CENTRE,
     SPIRAL_STATES,
+    GapHold,
     Goal,
     MixerInputs,
     MixerOutput,
@@ -63,7 +65,7 @@ from services.mixer.model import (
     MixerState,
     mode_of,
 )
-from services.mixer.pose_approach import driving_command, pose_approach
+from services.mixer.pose_approach import driving_command, head_on_tag, pose_approach
 from services.mixer.search import search_command
 from services.mixer.tracking import update_estimate
 
@@ -89,6 +91,7 @@ BEHAVIOURS = (  # in the order a tick applies them
     Behaviour("spiral_entry_closing", "entry", lambda p: p.ibvs_safety_m > 0),
     Behaviour("spiral_entry_way", "entry", lambda p: p.spiral_only_before_goal),
     Behaviour("spiral_entry_forward", "entry", lambda p: p.spiral_needs_forward, False),
+    Behaviour("take_the_gap", "gap", lambda p: p.take_the_gap),
     Behaviour("leave_when_clear", "leave", lambda p: p.clear_exit_s > 0, False),
     Behaviour("leave_the_turn", "leave", lambda p: p.on_circle_after_s > 0, False),
     Behaviour(
@@ -125,19 +128,23 @@ def transition(
     robot: Robot | None = None,
     goal_pose: GoalEstimate | None = None,
     on: tuple[str, ...] | None = None,
+    through_gap: Callable[[], bool] | None = None,
 ) -> int:
     """The transition of Figs. 14-15 (:func:`services.mixer.criteria.next_state`) with the
     spiral-entry rules and ``fresh_features``' 2→3 that ``params`` select: an IBVS state also
     goes back to the spiral for an obstacle closing in (with a ``robot``); prediction enters
     only near; an entry is refused while IBVS drives no forward motion, or (with a
-    ``goal_pose``) for an obstacle out of the way to the goal. ``on``: the active behaviours,
+    ``goal_pose``) for an obstacle out of the way to the goal, or when ``through_gap`` (asked
+    last, as it searches the scan) says a gap is the way. ``on``: the active behaviours,
     when the caller has them already (a tick computes them once)."""
     if on is None:
         on = active_behaviours(params, robot)
 
     def refused() -> bool:
-        return ("spiral_entry_forward" in on and stands_still(ibvs_cmd, params)) or (
-            "spiral_entry_way" in on and out_of_the_way(inputs, goal_pose, params)
+        return (
+            ("spiral_entry_forward" in on and stands_still(ibvs_cmd, params))
+            or ("spiral_entry_way" in on and out_of_the_way(inputs, goal_pose, params))
+            or (through_gap is not None and through_gap())
         )
 
     closing = (
@@ -221,16 +228,19 @@ def step(
             goal.standoff_m,
             robot,
         )
+    gap, through_gap = held_gap(state, inputs, goal_pose, params, robot, on)
     machine = transition(
         state.state,
         inputs,
-        driving_command(state, ibvs, goal_pose, params),
+        driving_command(state, ibvs, goal_pose, params, gap[0].way),
         params,
         goal,
         robot,
         goal_pose,
         on,
+        through_gap,
     )
+    hold = gap[0] if machine not in SPIRAL_STATES else GapHold()
     clear_since = turn_since = None
     if "leave_when_clear" in on:
         machine, clear_since = leave_when_clear(machine, state, inputs, params)
@@ -287,6 +297,8 @@ def step(
     if "head_integrates_command" in on:
         head_from, head_dt = head_origin(state, inputs, dt, params)
     head_target = head_from + omega_p * head_dt  # App. F: θ_p += ω_p/hz
+    if hold.way is not None:
+        approach = (*gap_command(hold, params), head_on_tag(tag, inputs, robot))
     if approach is not None:
         v, omega, head_target = approach
     in_search = searching and features is None and approach is None
@@ -301,7 +313,7 @@ def step(
         v, guard_stopped, reversed_m = guarded(
             v, omega, inputs.points, state.reversed_m, dt, params, robot
         )
-    new = replace(new, head_command=head_target, reversed_m=reversed_m)
+    new = replace(new, head_command=head_target, reversed_m=reversed_m, gap=hold)
     entered = machine in SPIRAL_STATES and state.state not in SPIRAL_STATES
     out = MixerOutput(
         v,
@@ -315,8 +327,38 @@ def step(
         entered,
         in_search,
         guard_stopped,
+        through_gap=hold.way is not None,
     )
     return new, out
+
+
+def held_gap(
+    state: MixerState,
+    inputs: MixerInputs,
+    goal_pose: GoalEstimate | None,
+    params: MixerParams,
+    robot: Robot | None,
+    on: tuple[str, ...],
+) -> tuple[list[GapHold], Callable[[], bool] | None]:
+    """``take_the_gap``'s part of a tick: the way held (:func:`services.mixer.gap.held`), in
+    a one-element list, and the question the transition asks when an entry is due
+    (:func:`transition`): a way held, or, with none, one the scan shows (searched only then),
+    which it puts in the list."""
+    if "take_the_gap" not in on or goal_pose is None or inputs.odometry is None:
+        return [GapHold()], None
+    goal_xy = goal_pose.pose[:2]
+    hold = GapHold()
+    if state.state not in SPIRAL_STATES:
+        hold = held(state.gap, inputs.t_s, inputs.points, inputs.odometry, goal_xy, params, robot)
+    gap = [hold]
+
+    def through_gap() -> bool:
+        if gap[0].way is None:
+            way = find_gap_way(inputs.points, goal_xy, inputs.odometry, params, robot)
+            gap[0] = GapHold(way, "going", inputs.t_s)
+        return gap[0].way is not None
+
+    return gap, through_gap
 
 
 def _stopped(

@@ -92,6 +92,18 @@ class MixerParams:
     spiral_only_before_goal: bool
     way_half_width_m: NonNegative
     spiral_needs_forward: bool
+    take_the_gap: bool
+    gap_margin_m: NonNegative
+    gap_max_width_m: Positive
+    gap_lookahead_m: Positive
+    gap_ahead_m: NonNegative
+    gap_beyond_m: Positive
+    gap_speed_mps: Positive
+    gap_wait_s: NonNegative
+    gap_patience: Annotated[float, Range(ge=0.0, le=1.0)]
+    gap_retreat_m: Positive
+    gap_back_turn_deg: Degrees
+    gap_cell_m: Positive
     corridor_margin_m: NonNegative
     guard: bool
     guard_margin_m: NonNegative
@@ -197,6 +209,29 @@ class CircleTrack:
     samples: tuple[tuple[float, float, float], ...] = ()
 
 
+GAP_PHASES = ("going", "waiting", "backing", "turning", "yielded")
+
+
+@dataclass(frozen=True)
+class GapHold:
+    """The gap's way held between ticks (``take_the_gap``, services/mixer/gap.py): the
+    waypoint the base drives to (None: no way held), the phase (one of :data:`GAP_PHASES`),
+    since when the phase has lasted (s), which leg the waypoint ends (1 the gap's middle, 2
+    the second leg's end beyond it, 3 a step on towards the goal past the gap), and how long
+    the base has waited on this way before (s: a way on the edge of clear comes and goes)."""
+
+    way: GoalEstimate | None = None
+    phase: str = "going"
+    since_s: float | None = None
+    leg: int = 1
+    waited_s: float = 0.0
+
+    @property
+    def standing(self) -> bool:
+        """Waiting on a blocked way, or yielded and waiting for one."""
+        return self.way is not None and self.phase in ("waiting", "yielded")
+
+
 @dataclass(frozen=True)
 class MixerState:
     state: int = 0
@@ -219,6 +254,7 @@ class MixerState:
     reversed_m: float = 0.0  # commanded backwards beyond where the base last drove forward to
     leaves: LeaveMemory = field(default_factory=LeaveMemory)  # where it left the circle
     circle: CircleTrack = field(default_factory=CircleTrack)  # its path on the circle
+    gap: GapHold = field(default_factory=GapHold)  # the gap's way (take_the_gap)
 
 
 @dataclass(frozen=True)
@@ -237,6 +273,7 @@ class MixerOutput:
     searching: bool = False
     guard: bool = False
     stale: bool = False
+    through_gap: bool = False  # the base drives to a gap's waypoint (take_the_gap)
 
     @property
     def controller(self) -> str:
@@ -246,4 +283,6 @@ class MixerOutput:
             return "stop"
         if self.searching:
             return "search"
+        if self.through_gap:
+            return "gap"
         return "spiral" if self.mode == MODE_SPIRAL else "ibvs"

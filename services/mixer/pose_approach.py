@@ -32,9 +32,13 @@ def driving_command(
     ibvs: tuple[float, float, float] | None,
     goal_pose: GoalEstimate | None,
     params: MixerParams,
+    gap: GoalEstimate | None = None,
 ) -> tuple[float, float, float]:
-    """The IBVS state's command that the transitions judge: the pose approach's while its leg
-    runs, else IBVS's (zero without fresh features)."""
+    """The IBVS state's command that the transitions judge: the way to a gap's waypoint while
+    one is held (``take_the_gap``), the pose approach's while its leg runs, else IBVS's (zero
+    without fresh features)."""
+    if gap is not None:
+        return (*posture_command(gap.pose, params.posture_gains), 0.0)
     if state.approaching and goal_pose is not None:
         return (*posture_command(goal_pose.pose, params.posture_gains, reach_m(state, params)), 0.0)
     return ibvs or (0.0, 0.0, 0.0)
@@ -71,8 +75,13 @@ def pose_approach(
     if at_goal(goal_pose.pose, reach, math.radians(params.pose_handoff_deg)):
         return None, False, False, None
     v, omega = posture_command(goal_pose.pose, params.posture_gains, reach)
-    head = (
-        inputs.head_pan if tag.point is None else pan_towards(tag.point, robot.head_delta_m, limit)
-    )
     turning = math.hypot(*goal_pose.pose[:2]) < reach
-    return since, True, turning, (v, omega, head)
+    return since, True, turning, (v, omega, head_on_tag(tag, inputs, robot))
+
+
+def head_on_tag(tag: TagEstimate, inputs: MixerInputs, robot: Robot) -> float:
+    """The head's target while a leg drives the base by position: the tag's estimate, or
+    where the head is without one."""
+    if tag.point is None:
+        return inputs.head_pan
+    return pan_towards(tag.point, robot.head_delta_m, robot.head_pan_limit_rad)

@@ -11,14 +11,14 @@ from services.mixer.model import MixerOutput
 
 def test_every_controller_the_mixer_names_has_a_colour() -> None:
     named = set()
-    for mode, arrived, searching, stale in itertools.product(
-        (MODE_IBVS, MODE_SPIRAL), (False, True), (False, True), (False, True)
+    for mode, arrived, searching, stale, gap in itertools.product(
+        (MODE_IBVS, MODE_SPIRAL), (False, True), (False, True), (False, True), (False, True)
     ):
         out = MixerOutput(
-            0.0, 0.0, 0.0, 0, mode, arrived, False, 0.0, False, searching, False, stale
+            0.0, 0.0, 0.0, 0, mode, arrived, False, 0.0, False, searching, False, stale, gap
         )
         named.add(out.controller)
-    assert named == {"ibvs", "spiral", "search", "stale", "stop"}
+    assert named == {"ibvs", "spiral", "search", "gap", "stale", "stop"}
     assert named <= CONTROLLER_COLOURS.keys()
 
 

@@ -1,0 +1,270 @@
+"""The gap behaviour (``take_the_gap``, docs/design.md#taking-a-gap): an IBVS state due to go
+round an obstacle in the way to the goal drives through a gap instead, where the scan shows
+one the footprint fits through on a way of two straight legs to the goal. Pure, no I/O.
+
+The thesis' spiral circles the nearest obstacle at d* (0.75 m), so it never takes a gap
+narrower than 2·d*, and the laser processing merges obstacles nearer than its
+``merge_distance_m`` (1.7 m) into one: a doorway, or the gap between two pieces of furniture,
+is a wall to it (in a closed doorway both robots went round and lost their tags). This is the
+gap seeking of Minguez and Montano's Nearness Diagram navigation (2004), cut down to what the
+mixer needs. Candidate waypoints are the middles of pairs of returns ``2·h`` to
+``gap_max_width_m`` apart with no return nearer than ``h`` to the middle, where ``h`` is the
+footprint's radius and ``gap_margin_m``. A waypoint is taken when both legs, base to waypoint
+and waypoint towards the goal pose for ``gap_beyond_m``, are clear of every return by ``h``;
+of those, the one of the shortest way. The base drives to it by the pose approach's posture
+law (arriving headed along the second leg), the head on the tag's estimate, until it has come
+level with it. The legs are checked at every tick; when a return comes onto them and the scan
+shows no other way, the base stands and waits (another robot coming through) for
+``gap_wait_s``, then gives the gap up, and the spiral's entry goes ahead. The guard stays the
+last resort.
+
+Frames: the robot's (x forward, y left), as the scan's points.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+
+from common.odometry import Odometry, base_motion
+from common.robot import Robot
+from services.mixer.approach import GoalEstimate, at_goal, carry_pose, posture_command
+from services.mixer.model import GapHold, MixerParams
+
+
+def patience_of(name: str) -> float:
+    """A robot's ``gap_patience`` drawn from its name, in [0, 1): the same at every run
+    (lockstep runs repeat), different for two robots, so that two that meet in a gap do not
+    yield at the same tick and meet again (``reactive-nav robots`` sets it for each)."""
+    digest = hashlib.sha256(name.encode()).digest()
+    return int.from_bytes(digest[:8], "big") / 2**64
+
+
+def half_width_m(params: MixerParams, robot: Robot) -> float:
+    """The clearance a leg keeps from every return: the footprint's radius and the margin."""
+    return robot.footprint_radius_m + params.gap_margin_m
+
+
+def thinned(points: np.ndarray, cell_m: float) -> np.ndarray:
+    """One return per ``cell_m`` square (the first in scan order): the pair search is
+    quadratic, and neighbouring beams add nothing to a gap's width."""
+    if len(points) == 0:
+        return points
+    cells = np.floor(points / cell_m).astype(np.int64)
+    keys = cells[:, 0] * (1 << 32) + cells[:, 1]  # one integer per cell: a 1-D unique is quick
+    _, first = np.unique(keys, return_index=True)
+    return points[np.sort(first)]
+
+
+def gap_middles(
+    points: np.ndarray, half_width: float, max_width_m: float, lookahead_m: float
+) -> np.ndarray:
+    """(K, 2): the middles of pairs of returns within ``lookahead_m`` of the base, between
+    ``2·half_width`` and ``max_width_m`` apart, with no return nearer than ``half_width`` to
+    the middle (the gap between them is free, not the inside of one obstacle's corner)."""
+    near = points[np.hypot(points[:, 0], points[:, 1]) < lookahead_m]
+    if len(near) < 2:
+        return np.zeros((0, 2))
+    span = near[:, None, :] - near[None, :, :]
+    width2 = span[..., 0] ** 2 + span[..., 1] ** 2
+    i, j = np.nonzero(np.triu((width2 >= (2.0 * half_width) ** 2) & (width2 <= max_width_m**2), 1))
+    middles = 0.5 * (near[i] + near[j])
+    if len(middles) == 0:
+        return middles
+    middles = thinned(middles, 0.5 * half_width)
+    off = middles[:, None, :] - points[None, :, :]
+    nearest2 = np.min(off[..., 0] ** 2 + off[..., 1] ** 2, axis=1)
+    return middles[nearest2 >= half_width**2]
+
+
+def legs_clear(
+    points: np.ndarray,
+    waypoints: np.ndarray,
+    goal: tuple[float, float],
+    half_width: float,
+    beyond_m: float,
+) -> np.ndarray:
+    """(K,) bool: for each waypoint, whether no return lies within ``half_width`` of the leg
+    from the base to it, nor of the leg from it towards ``goal`` for ``beyond_m`` (each
+    between its ends)."""
+
+    def clear(start: np.ndarray, direction: np.ndarray, length: np.ndarray) -> np.ndarray:
+        rel = points[None, :, :] - start[:, None, :]
+        along = rel[..., 0] * direction[:, None, 0] + rel[..., 1] * direction[:, None, 1]
+        beside = rel[..., 1] * direction[:, None, 0] - rel[..., 0] * direction[:, None, 1]
+        on = (along > 0) & (along < length[:, None]) & (np.abs(beside) < half_width)
+        return ~np.any(on, axis=1)
+
+    if len(waypoints) == 0:
+        return np.zeros(0, bool)
+    if len(points) == 0:
+        return np.ones(len(waypoints), bool)
+    to_way = np.hypot(waypoints[:, 0], waypoints[:, 1])
+    onward = np.asarray(goal, float)[None, :] - waypoints
+    to_goal = np.hypot(onward[:, 0], onward[:, 1])
+    first = clear(np.zeros_like(waypoints), waypoints / np.maximum(to_way, 1e-9)[:, None], to_way)
+    second = clear(
+        waypoints, onward / np.maximum(to_goal, 1e-9)[:, None], np.minimum(to_goal, beyond_m)
+    )
+    return first & second
+
+
+def find_gap_way(
+    points: np.ndarray,
+    goal: tuple[float, float],
+    odometry: Odometry,
+    params: MixerParams,
+    robot: Robot,
+) -> GoalEstimate | None:
+    """The waypoint of the shortest way of two clear legs through a gap's middle at least
+    ``gap_ahead_m`` ahead of the base and nearer than the goal (its pose headed along the
+    second leg, at these wheel angles), or None."""
+    h = half_width_m(params, robot)
+    points = thinned(points, params.gap_cell_m)
+    middles = gap_middles(points, h, params.gap_max_width_m, params.gap_lookahead_m)
+    gx, gy = goal
+    if len(middles):
+        ahead = (middles[:, 0] >= params.gap_ahead_m) & (
+            np.hypot(middles[:, 0], middles[:, 1]) < math.hypot(gx, gy)
+        )
+        middles = middles[ahead]
+    middles = middles[legs_clear(points, middles, goal, h, params.gap_beyond_m)]
+    if len(middles) == 0:
+        return None
+    length = np.hypot(middles[:, 0], middles[:, 1]) + np.hypot(
+        gx - middles[:, 0], gy - middles[:, 1]
+    )
+    x, y = (float(c) for c in middles[int(np.argmin(length))])
+    return GoalEstimate((x, y, math.atan2(gy - y, gx - x)), odometry)
+
+
+def carried(way: GoalEstimate, odometry: Odometry, robot: Robot) -> GoalEstimate:
+    """The held waypoint in the robot frame after the base's motion since."""
+    return GoalEstimate(carry_pose(way.pose, *base_motion(way.odometry, odometry, robot)), odometry)
+
+
+def still_open(
+    way: GoalEstimate,
+    points: np.ndarray,
+    goal: tuple[float, float],
+    params: MixerParams,
+    robot: Robot,
+    leg: int = 1,
+) -> bool:
+    """Whether the held way is still clear of this scan's returns by the footprint and the
+    guard's margin: less than a way is found with, since a goal pose placed from a tag 5 m off
+    wanders by decimetres from one detection to the next, and would end a way found on its
+    edge at every other tick. On leg 1 both legs, on the others what is left of the way."""
+    x, y, _ = way.pose
+    h = robot.footprint_radius_m + min(params.guard_margin_m, params.gap_margin_m)
+    beyond = params.gap_beyond_m if leg == 1 else 0.0
+    return bool(legs_clear(points, np.array([[x, y]]), goal, h, beyond)[0])
+
+
+def held(
+    hold: GapHold,
+    t_s: float,
+    points: np.ndarray,
+    odometry: Odometry,
+    goal: tuple[float, float],
+    params: MixerParams,
+    robot: Robot,
+) -> GapHold:
+    """The way held at this tick, its waypoint carried along the base's motion. Phases:
+
+    - ``going``: to the waypoint; once the base has come level with it (or within
+      ``pose_handoff_m``), on to the next leg (:func:`next_leg`). When a return comes onto
+      the way, another way if the scan shows one, else ``waiting``. A leg that lasts longer
+      than ``gap_lookahead_m`` at ``gap_speed_mps`` is given up (the guard holds the base);
+    - ``waiting``: standing (another robot coming through the gap), going on as soon as the
+      way is clear. After ``gap_patience`` of ``gap_wait_s``, past the gap (leg 3) the way
+      ends; before it the base yields:
+    - ``backing``: it turns away and drives ``gap_retreat_m`` back the way it came, out of
+      the other's way, then ``turning``: it turns in place to face the gap again;
+    - ``yielded``: standing, it takes the first way the scan shows; after ``gap_wait_s`` it
+      gives the gap up (the spiral's entry, if due, goes ahead).
+
+    Two robots that meet in a gap stand on each other's way: the one of less patience backs
+    off and the other's way clears (:func:`patience_of`); if both back off at once, the first
+    to have turned round finds its way clear, and the other, yielded, waits for it."""
+    if hold.way is None:
+        return GapHold()
+    way = carried(hold.way, odometry, robot)
+    since = t_s if hold.since_s is None else hold.since_s
+    if hold.phase in ("backing", "turning"):
+        if not at_goal(way.pose, params.pose_handoff_m, math.radians(params.pose_handoff_deg)):
+            return GapHold(way, hold.phase, since)
+        if hold.phase == "backing":
+            return GapHold(GoalEstimate((0.0, 0.0, math.pi), odometry), "turning", t_s)
+        return GapHold(GoalEstimate((0.0, 0.0, 0.0), odometry), "yielded", t_s)
+    if hold.phase == "yielded":
+        other = find_gap_way(points, goal, odometry, params, robot)
+        if other is not None:
+            return GapHold(other, "going", t_s)
+        return GapHold(way, "yielded", since) if t_s - since < params.gap_wait_s else GapHold()
+    if way.pose[0] <= 0.0 or math.hypot(way.pose[0], way.pose[1]) < params.pose_handoff_m:
+        return next_leg(hold, way, t_s, points, odometry, goal, params, robot)
+    if hold.phase == "going" and t_s - since > params.gap_lookahead_m / params.gap_speed_mps:
+        return GapHold()  # longer than the slowest leg takes: the guard holds the base
+    waited = hold.waited_s + (t_s - since if hold.phase == "waiting" else 0.0)
+    if still_open(way, points, goal, params, robot, hold.leg):
+        if hold.phase == "going":
+            return GapHold(way, "going", since, hold.leg, hold.waited_s)
+        return GapHold(way, "going", t_s, hold.leg, waited)
+    if hold.phase == "going":
+        other = find_gap_way(points, goal, odometry, params, robot)
+        if other is not None:
+            return GapHold(other, "going", t_s)
+        return GapHold(way, "waiting", t_s, hold.leg, hold.waited_s)
+    if waited < params.gap_patience * params.gap_wait_s:
+        return GapHold(way, "waiting", since, hold.leg, hold.waited_s)
+    if hold.leg == 3:
+        return GapHold()
+    back = GoalEstimate((-params.gap_retreat_m, 0.0, math.pi), odometry)
+    return GapHold(back, "backing", t_s)
+
+
+def next_leg(
+    hold: GapHold,
+    way: GoalEstimate,
+    t_s: float,
+    points: np.ndarray,
+    odometry: Odometry,
+    goal: tuple[float, float],
+    params: MixerParams,
+    robot: Robot,
+) -> GapHold:
+    """At the end of the hold's leg: from the gap's middle on along the second leg, ``gap_beyond_m``
+    (clear when the way was found: the far side of the gap, where the tag may still be hidden
+    by what stood in it), waiting at once if a return has come onto it since. Past the gap, a
+    step of ``gap_beyond_m`` straight towards the goal: clear, the way ends and IBVS drives
+    on; else the step is waited on (the other robot, backing off: the spiral would take this
+    one round the wall), for the patience at most. No other gap is sought from there: one
+    found beside the other robot led along a cabinet's face into the guard's stop."""
+    x, y, heading = way.pose
+    if hold.leg > 1:
+        x, y, heading = 0.0, 0.0, math.atan2(goal[1], goal[0])
+    end = (x + params.gap_beyond_m * math.cos(heading), y + params.gap_beyond_m * math.sin(heading))
+    step = GoalEstimate((*end, heading), odometry)
+    clear = still_open(step, points, goal, params, robot, hold.leg + 1)
+    if hold.leg == 1:
+        return GapHold(step, "going" if clear else "waiting", t_s, 2, hold.waited_s)
+    return GapHold() if clear else GapHold(step, "waiting", t_s, 3, hold.waited_s)
+
+
+def gap_command(hold: GapHold, params: MixerParams) -> tuple[float, float]:
+    """(v, ω) to the waypoint by the posture law, forward only (:func:`posture_command`),
+    turning in place to its heading on its position; on a way and backing, no slower than
+    ``gap_speed_mps`` (with cos α); backing, turning on the spot until the retreat's point
+    lies within ``gap_back_turn_deg`` ahead; standing while ``waiting`` or ``yielded``."""
+    if hold.way is None or hold.standing:
+        return 0.0, 0.0
+    v, omega = posture_command(hold.way.pose, params.posture_gains, params.pose_handoff_m)
+    alpha = math.atan2(hold.way.pose[1], hold.way.pose[0])
+    if hold.phase in ("going", "backing"):  # the law's k_ρ·ρ would creep the last decimetres
+        v = max(v, params.gap_speed_mps * math.cos(alpha))
+    if hold.phase == "backing" and abs(alpha) > math.radians(params.gap_back_turn_deg):
+        v = 0.0  # round on the spot first: an arc would swing the body into the gap's side
+    return v, omega

@@ -1,0 +1,193 @@
+"""The gap behaviour (services/mixer/gap.py): a way through a gap the footprint fits through,
+found on synthetic scans of the laser of common/robot.toml, and what the base does on it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from common.odometry import Odometry
+from services.mixer.approach import GoalEstimate
+from services.mixer.compose import step
+from services.mixer.gap import (
+    find_gap_way,
+    gap_command,
+    half_width_m,
+    held,
+    legs_clear,
+    patience_of,
+)
+from services.mixer.guard import scan_points
+from services.mixer.model import GapHold, MixerState
+from tests.controllers.test_mixer_remedies import (
+    DEFAULT,
+    GOAL,
+    ROBOT,
+    THESIS,
+    features_from,
+    inputs,
+)
+from tests.laser_processing.scans import Laser, box, scan
+
+LASER = Laser.of(ROBOT)
+START = Odometry(0.0, 0.0)
+
+
+def doorway(gap_m: float, x_m: float = 2.0, depth_m: float = 0.6) -> list:
+    """Two cabinets across the way, ``x_m`` ahead, ``gap_m`` apart about y = 0, reaching
+    the side walls 2.5 m either side: the gap is the only way."""
+    side = 2.5 - gap_m / 2
+    centre = gap_m / 2 + side / 2
+    return [
+        box((x_m, centre), (depth_m, side)),
+        box((x_m, -centre), (depth_m, side)),
+        box((x_m, 2.55), (8.0, 0.1)),
+        box((x_m, -2.55), (8.0, 0.1)),
+    ]
+
+
+def points_of(shapes: list, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """The returns of a scan from ``pose`` in the robot frame, as the mixer gets them."""
+    return scan_points(
+        scan(shapes, pose, LASER),
+        LASER.angle_min,
+        LASER.angle_increment,
+        0.15,
+        LASER.range_max,
+        ROBOT.laser_x_m,
+    )
+
+
+def test_the_way_runs_through_the_middle_of_a_doorway_the_footprint_fits() -> None:
+    points = points_of(doorway(1.0))
+    way = find_gap_way(points, (4.5, 0.4), START, DEFAULT, ROBOT)
+    assert way is not None
+    x, y, heading = way.pose
+    assert x == pytest.approx(1.7, abs=0.05)  # the middle of the gap's near side
+    assert y == pytest.approx(0.0, abs=0.05)
+    assert heading == pytest.approx(math.atan2(0.4 - y, 4.5 - x), abs=1e-6)
+    h = half_width_m(DEFAULT, ROBOT)
+    assert legs_clear(points, np.array([[x, y]]), (4.5, 0.4), h, DEFAULT.gap_beyond_m)[0]
+
+
+def test_no_way_through_a_gap_narrower_than_the_footprint_and_its_margins() -> None:
+    narrow = 2 * half_width_m(DEFAULT, ROBOT) - 0.04
+    assert find_gap_way(points_of(doorway(narrow)), (4.5, 0.0), START, DEFAULT, ROBOT) is None
+
+
+def test_no_way_into_an_obstacle_nor_beyond_the_goal() -> None:
+    """A lone box: the middles of pairs across its corner lie inside it, and the way round it
+    is no gap; a goal nearer than the doorway has no way through it."""
+    lone = [box((2.0, 0.0), (1.0, 1.2))]
+    assert find_gap_way(points_of(lone), (4.0, 0.0), START, DEFAULT, ROBOT) is None
+    assert find_gap_way(points_of(doorway(1.0)), (1.0, 0.0), START, DEFAULT, ROBOT) is None
+
+
+def test_a_way_is_given_up_for_another_then_waited_on_then_yielded() -> None:
+    """A return on the legs: another way if there is one; with none the base stands, for its
+    patience, then goes back gap_retreat_m facing away, turns round and waits for a way."""
+    clear = points_of(doorway(1.0))
+    goal = (4.5, 0.0)
+    way = find_gap_way(clear, goal, START, DEFAULT, ROBOT)
+    hold = GapHold(way, "going", 0.0)
+    assert held(hold, 0.1, clear, START, goal, DEFAULT, ROBOT).phase == "going"
+    robot_in_gap = np.vstack([clear, [[2.0, 0.0], [2.0, 0.1], [2.0, -0.1]]])
+    waiting = held(hold, 0.1, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert (waiting.phase, waiting.since_s) == ("waiting", 0.1)
+    assert gap_command(waiting, DEFAULT) == (0.0, 0.0)
+    patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
+    still = held(waiting, 0.1 + patience - 0.01, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert still.phase == "waiting"
+    assert held(waiting, 0.2, clear, START, goal, DEFAULT, ROBOT).phase == "going"
+    backing = held(waiting, 0.1 + patience, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert backing.phase == "backing"
+    assert backing.way.pose == pytest.approx((-DEFAULT.gap_retreat_m, 0.0, math.pi))
+    v, omega = gap_command(backing, DEFAULT)
+    assert v == 0.0 and omega != 0.0  # round on the spot first
+    there = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "backing", 5.0)
+    turning = held(there, 6.0, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert turning.phase == "turning"
+    assert turning.way.pose == pytest.approx((0.0, 0.0, math.pi))
+    round_ = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "turning", 6.0)
+    yielded = held(round_, 7.0, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert yielded.standing
+    assert held(yielded, 7.1, clear, START, goal, DEFAULT, ROBOT).phase == "going"
+    late = 7.0 + DEFAULT.gap_wait_s
+    assert held(yielded, late, robot_in_gap, START, goal, DEFAULT, ROBOT).way is None
+
+
+def test_at_the_gaps_middle_the_way_goes_on_along_its_second_leg() -> None:
+    clear = points_of(doorway(1.0))
+    at_middle = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "going", 0.0)
+    onward = held(at_middle, 1.0, clear, START, (4.5, 0.0), DEFAULT, ROBOT)
+    assert (onward.leg, onward.phase) == (2, "going")
+    assert onward.way.pose == pytest.approx((DEFAULT.gap_beyond_m, 0.0, 0.0))
+
+
+def test_two_robots_draw_different_patience_the_same_at_every_run() -> None:
+    assert patience_of("west") == patience_of("west")
+    assert patience_of("west") != patience_of("east")
+    assert all(0.0 <= patience_of(n) < 1.0 for n in ("west", "east", "fleet_00"))
+
+
+def test_an_entry_due_before_a_doorway_drives_through_it_instead() -> None:
+    """IBVS drives at a doorway 2 m ahead; the fixed criterion's entry is due (O_s 0.75 m
+    off); the default profile refuses it and drives to the gap's middle, the thesis' enters
+    the spiral."""
+    points = points_of(doorway(1.0, x_m=1.0))
+    seen = features_from(0.0, 0.0, 0.0, 0.0)  # the tag at (4, 1), its goal pose beyond
+    tick = inputs(0.0, center=(0.75, 0.6), n=1, features=seen, visible=True, points=points)
+    tick = replace(tick, odometry=START)
+    new, out = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
+    assert new.state == 0 and out.controller == "gap"
+    assert new.gap.way is not None and new.gap.way.pose[1] == pytest.approx(0.0, abs=0.05)
+    assert out.v > 0
+    _, thesis = step(MixerState(), tick, THESIS, GOAL, ROBOT)
+    assert thesis.controller == "spiral"
+
+
+def test_past_the_gap_a_return_on_the_way_to_the_goal_is_waited_on_then_left_to_ibvs() -> None:
+    """At the second leg's end with no gap ahead: a return within gap_beyond_m on the straight
+    way to the goal (the other robot backing off) is waited on for the patience, no longer;
+    with the way clear the hold ends at once (IBVS drives on)."""
+    goal = (3.0, 0.0)
+    end = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "going", 0.0, leg=2)
+    assert held(end, 1.0, np.zeros((0, 2)), START, goal, DEFAULT, ROBOT).way is None
+    other_robot = np.array([[0.8, y] for y in np.linspace(-0.25, 0.25, 11)])
+    waiting = held(end, 1.0, other_robot, START, goal, DEFAULT, ROBOT)
+    assert (waiting.phase, waiting.leg) == ("waiting", 3)
+    patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
+    assert held(waiting, 1.0 + patience - 0.01, other_robot, START, goal, DEFAULT, ROBOT).standing
+    assert held(waiting, 1.0 + patience, other_robot, START, goal, DEFAULT, ROBOT).way is None
+
+
+def test_a_way_on_the_edge_of_clear_counts_every_wait_towards_the_patience() -> None:
+    """Blocked, clear for a tick, blocked again: the waits add up, so a way that comes and
+    goes (the other robot's edge on the way's) does not hold the base for good."""
+    clear = points_of(doorway(1.0))
+    goal = (4.5, 0.0)
+    robot_in_gap = np.vstack([clear, [[2.0, 0.0], [2.0, 0.1], [2.0, -0.1]]])
+    hold = GapHold(find_gap_way(clear, goal, START, DEFAULT, ROBOT), "going", 0.0)
+    patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
+    hold = held(hold, 0.0, robot_in_gap, START, goal, DEFAULT, ROBOT)  # waits from 0
+    hold = held(hold, 0.6 * patience, clear, START, goal, DEFAULT, ROBOT)  # on, for a tick
+    assert hold.phase == "going"
+    hold = held(hold, 0.6 * patience + 0.01, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert hold.phase == "waiting"
+    hold = held(hold, 1.1 * patience, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    assert hold.phase == "backing"  # 0.6 + 0.5 of the patience waited
+
+
+def test_a_leg_that_takes_longer_than_the_slowest_drive_is_given_up() -> None:
+    """The guard can hold the base short of a waypoint (a face it drove too near): a leg
+    driven for longer than gap_lookahead_m at gap_speed_mps ends, and IBVS or the spiral takes
+    over."""
+    clear = points_of(doorway(1.0))
+    way = find_gap_way(clear, (4.5, 0.0), START, DEFAULT, ROBOT)
+    bound = DEFAULT.gap_lookahead_m / DEFAULT.gap_speed_mps
+    hold = GapHold(way, "going", 0.0)
+    assert held(hold, bound, clear, START, (4.5, 0.0), DEFAULT, ROBOT).way is not None
+    assert held(hold, bound + 0.01, clear, START, (4.5, 0.0), DEFAULT, ROBOT).way is None
