@@ -1,11 +1,13 @@
 """Several robots in one world (issue 16, item 2), through the real path: one sim process steps
-the world with both robots of ``swap_doorway`` in it, each robot's five controllers run in its
-own namespace (composed in one process), and each arrives with no collision, with furniture or
-with the other robot, though each sees the other in its laser and camera. The one-robot view
-of each robot's files, and the refusals, are checked too."""
+the world with both robots of ``swap_doorway_closed`` in it (a 1.0 m doorway the only way
+between two rooms), each robot's five controllers run in its own namespace (composed in one
+process), and each arrives through the doorway with no collision, with furniture or with the
+other robot, though each sees the other in its laser and camera and both want the doorway at
+once. The one-robot view of each robot's files, and the refusals, are checked too."""
 
 from __future__ import annotations
 
+import csv
 import json
 import tomllib
 from pathlib import Path
@@ -17,7 +19,7 @@ from deploy.robots import TARGET_FILE
 from deploy.run import RunConfig, run_scenario
 from sim_bridge.scenario import load_scenario
 
-SCENE = "swap_doorway"
+SCENE = "swap_doorway_closed"
 
 
 def test_a_scene_of_several_robots_refuses_what_it_cannot_run(tmp_path: Path) -> None:
@@ -29,7 +31,9 @@ def test_a_scene_of_several_robots_refuses_what_it_cannot_run(tmp_path: Path) ->
 
 
 @pytest.mark.xdist_group("pipeline")  # real processes: one pipeline at a time
-def test_two_robots_swap_sides_through_the_gap_and_both_arrive(tmp_path: Path, namespace) -> None:
+def test_two_robots_swap_sides_through_the_doorway_and_both_arrive(
+    tmp_path: Path, namespace
+) -> None:
     config = RunConfig(SCENE, tmp_path, namespace=namespace, progress=False, report=False)
     scene = run_scenario(config)
     assert scene["error"] is None, scene["error"]
@@ -46,7 +50,14 @@ def test_two_robots_swap_sides_through_the_gap_and_both_arrive(tmp_path: Path, n
     declared = load_scenario(SCENE)
     for entry in declared.robots:
         assert load_target(tmp_path / entry.name / TARGET_FILE) == entry.target
-        assert (tmp_path / entry.name / "trace.csv").read_text().count("\n") > 100
+        with (tmp_path / entry.name / "trace.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        assert len(rows) > 100
+        # through the doorway, by the gap behaviour: the cabinets stand at |x| <= 0.3 m,
+        # |y| >= 0.5 m, and reach the side walls
+        assert any(r["controller"] == "gap" for r in rows), entry.name
+        at_the_wall = [r for r in rows if abs(float(r["x_m"])) < 0.05]
+        assert at_the_wall and all(abs(float(r["y_m"])) < 0.5 for r in at_the_wall)
     written = json.loads((tmp_path / "metrics.json").read_text())
     assert written["outcome"] == "arrived"
     assert tomllib.loads((tmp_path / "west" / TARGET_FILE).read_text())["target"]["id"] == 1
