@@ -32,6 +32,7 @@ from tests.controllers.test_mixer_remedies import (
 )
 from tests.laser_processing.scans import Laser, box, scan
 
+GAP = replace(DEFAULT, take_the_gap=True)  # a candidate, off in the default profile for now
 LASER = Laser.of(ROBOT)
 START = Odometry(0.0, 0.0)
 
@@ -135,18 +136,20 @@ def test_two_robots_draw_different_patience_the_same_at_every_run() -> None:
 
 def test_an_entry_due_before_a_doorway_drives_through_it_instead() -> None:
     """IBVS drives at a doorway 2 m ahead; the fixed criterion's entry is due (O_s 0.75 m
-    off); the default profile refuses it and drives to the gap's middle, the thesis' enters
-    the spiral."""
+    off); with take_the_gap the entry is refused and the base drives to the gap's middle; the
+    default profile (the behaviour off) and the thesis' enter the spiral."""
     points = points_of(doorway(1.0, x_m=1.0))
     seen = features_from(0.0, 0.0, 0.0, 0.0)  # the tag at (4, 1), its goal pose beyond
     tick = inputs(0.0, center=(0.75, 0.6), n=1, features=seen, visible=True, points=points)
     tick = replace(tick, odometry=START)
-    new, out = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
+    new, out = step(MixerState(), tick, GAP, GOAL, ROBOT)
     assert new.state == 0 and out.controller == "gap"
     assert new.gap.way is not None and new.gap.way.pose[1] == pytest.approx(0.0, abs=0.05)
     assert out.v > 0
     _, thesis = step(MixerState(), tick, THESIS, GOAL, ROBOT)
     assert thesis.controller == "spiral"
+    _, default = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
+    assert default.controller == "spiral"
 
 
 def test_past_the_gap_a_return_on_the_way_to_the_goal_is_waited_on_then_left_to_ibvs() -> None:

@@ -34,7 +34,14 @@ def test_a_scene_of_several_robots_refuses_what_it_cannot_run(tmp_path: Path) ->
 def test_two_robots_swap_sides_through_the_doorway_and_both_arrive(
     tmp_path: Path, namespace
 ) -> None:
-    config = RunConfig(SCENE, tmp_path, namespace=namespace, progress=False, report=False)
+    config = RunConfig(
+        SCENE,
+        tmp_path,
+        namespace=namespace,
+        progress=False,
+        report=False,
+        overrides=["mixer.take_the_gap=true"],  # the gap behaviour, a candidate, off by default
+    )
     scene = run_scenario(config)
     assert scene["error"] is None, scene["error"]
     robots = scene["robots"]
