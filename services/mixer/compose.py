@@ -232,7 +232,7 @@ def step(
     machine = transition(
         state.state,
         inputs,
-        driving_command(state, ibvs, goal_pose, params, gap[0].way),
+        judged_command(state, ibvs, goal_pose, gap[0], params),
         params,
         goal,
         robot,
@@ -330,6 +330,20 @@ def step(
         through_gap=hold.way is not None,
     )
     return new, out
+
+
+def judged_command(
+    state: MixerState,
+    ibvs: tuple[float, float, float] | None,
+    goal_pose: GoalEstimate | None,
+    hold: GapHold,
+    params: MixerParams,
+) -> tuple[float, float, float]:
+    """The IBVS state's command the transitions judge: the one the gap's way sends while a
+    way is held (``take_the_gap``), else :func:`driving_command`'s."""
+    if hold.way is not None:
+        return (*gap_command(hold, params), 0.0)
+    return driving_command(state, ibvs, goal_pose, params)
 
 
 def held_gap(

@@ -209,14 +209,12 @@ class CircleTrack:
     samples: tuple[tuple[float, float, float], ...] = ()
 
 
-GAP_PHASES = ("going", "waiting", "backing", "turning", "yielded")
-
-
 @dataclass(frozen=True)
 class GapHold:
     """The gap's way held between ticks (``take_the_gap``, services/mixer/gap.py): the
-    waypoint the base drives to (None: no way held), the phase (one of :data:`GAP_PHASES`),
-    since when the phase has lasted (s), which leg the waypoint ends (1 the gap's middle, 2
+    waypoint the base drives to (None: no way held), the phase (``going``, ``waiting``,
+    ``backing``, ``turning`` or ``yielded``: :func:`services.mixer.gap.held`), since when the
+    phase has lasted (s), which leg the waypoint ends (1 the gap's middle, 2
     the second leg's end beyond it, 3 a step on towards the goal past the gap), and how long
     the base has waited on this way before (s: a way on the edge of clear comes and goes)."""
 

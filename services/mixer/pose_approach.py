@@ -32,13 +32,9 @@ def driving_command(
     ibvs: tuple[float, float, float] | None,
     goal_pose: GoalEstimate | None,
     params: MixerParams,
-    gap: GoalEstimate | None = None,
 ) -> tuple[float, float, float]:
-    """The IBVS state's command that the transitions judge: the way to a gap's waypoint while
-    one is held (``take_the_gap``), the pose approach's while its leg runs, else IBVS's (zero
-    without fresh features)."""
-    if gap is not None:
-        return (*posture_command(gap.pose, params.posture_gains), 0.0)
+    """The IBVS state's command that the transitions judge: the pose approach's while its leg
+    runs, else IBVS's (zero without fresh features)."""
     if state.approaching and goal_pose is not None:
         return (*posture_command(goal_pose.pose, params.posture_gains, reach_m(state, params)), 0.0)
     return ibvs or (0.0, 0.0, 0.0)
