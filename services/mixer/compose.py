@@ -43,7 +43,7 @@ from services.mixer.criteria import (
 )
 from services.mixer.entry import near_enough, obstacle_closing, out_of_the_way, stands_still
 from services.mixer.fresh_features import fresh_ibvs_command
-from services.mixer.gap import find_gap_way, gap_command, held
+from services.mixer.gap import find_gap_way, gap_command, held, taken
 from services.mixer.guard import guarded
 from services.mixer.leave import (
     leave_the_turn,
@@ -363,13 +363,22 @@ def held_gap(
     goal_xy = goal_pose.pose[:2]
     hold = GapHold()
     if state.state not in SPIRAL_STATES:
-        hold = held(state.gap, inputs.t_s, inputs.points, inputs.odometry, goal_xy, params, robot)
+        hold = held(
+            state.gap,
+            inputs.t_s,
+            inputs.points,
+            inputs.odometry,
+            goal_xy,
+            params,
+            robot,
+            inputs.laser,
+        )
     gap = [hold]
 
     def through_gap() -> bool:
         if gap[0].way is None:
             way = find_gap_way(inputs.points, goal_xy, inputs.odometry, params, robot)
-            gap[0] = GapHold(way, "going", inputs.t_s)
+            gap[0] = taken(way, inputs.t_s, inputs.laser, inputs.odometry)
         return gap[0].way is not None
 
     return gap, through_gap

@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from common.odometry import Odometry, base_motion
 from common.robot import Robot
 from services.mixer.approach import GoalEstimate, at_goal, carry_pose, posture_command
-from services.mixer.model import GapHold, MixerParams
+from services.mixer.model import GapHold, LaserSight, MixerParams
 
 
 def patience_of(name: str) -> float:
@@ -79,6 +80,35 @@ def gap_middles(
     return middles[nearest2 >= half_width**2]
 
 
+def on_legs(
+    points: np.ndarray,
+    waypoints: np.ndarray,
+    goal: tuple[float, float],
+    half_width: float,
+    beyond_m: float,
+) -> np.ndarray:
+    """(K, N) bool: for each waypoint, which returns lie within ``half_width`` of the leg from
+    the base to it, or of the leg from it towards ``goal`` for ``beyond_m`` (each between its
+    ends)."""
+
+    def on(start: np.ndarray, direction: np.ndarray, length: np.ndarray) -> np.ndarray:
+        rel = points[None, :, :] - start[:, None, :]
+        along = rel[..., 0] * direction[:, None, 0] + rel[..., 1] * direction[:, None, 1]
+        beside = rel[..., 1] * direction[:, None, 0] - rel[..., 0] * direction[:, None, 1]
+        return (along > 0) & (along < length[:, None]) & (np.abs(beside) < half_width)
+
+    if len(waypoints) == 0 or len(points) == 0:
+        return np.zeros((len(waypoints), len(points)), bool)
+    to_way = np.hypot(waypoints[:, 0], waypoints[:, 1])
+    onward = np.asarray(goal, float)[None, :] - waypoints
+    to_goal = np.hypot(onward[:, 0], onward[:, 1])
+    first = on(np.zeros_like(waypoints), waypoints / np.maximum(to_way, 1e-9)[:, None], to_way)
+    second = on(
+        waypoints, onward / np.maximum(to_goal, 1e-9)[:, None], np.minimum(to_goal, beyond_m)
+    )
+    return first | second
+
+
 def legs_clear(
     points: np.ndarray,
     waypoints: np.ndarray,
@@ -86,29 +116,8 @@ def legs_clear(
     half_width: float,
     beyond_m: float,
 ) -> np.ndarray:
-    """(K,) bool: for each waypoint, whether no return lies within ``half_width`` of the leg
-    from the base to it, nor of the leg from it towards ``goal`` for ``beyond_m`` (each
-    between its ends)."""
-
-    def clear(start: np.ndarray, direction: np.ndarray, length: np.ndarray) -> np.ndarray:
-        rel = points[None, :, :] - start[:, None, :]
-        along = rel[..., 0] * direction[:, None, 0] + rel[..., 1] * direction[:, None, 1]
-        beside = rel[..., 1] * direction[:, None, 0] - rel[..., 0] * direction[:, None, 1]
-        on = (along > 0) & (along < length[:, None]) & (np.abs(beside) < half_width)
-        return ~np.any(on, axis=1)
-
-    if len(waypoints) == 0:
-        return np.zeros(0, bool)
-    if len(points) == 0:
-        return np.ones(len(waypoints), bool)
-    to_way = np.hypot(waypoints[:, 0], waypoints[:, 1])
-    onward = np.asarray(goal, float)[None, :] - waypoints
-    to_goal = np.hypot(onward[:, 0], onward[:, 1])
-    first = clear(np.zeros_like(waypoints), waypoints / np.maximum(to_way, 1e-9)[:, None], to_way)
-    second = clear(
-        waypoints, onward / np.maximum(to_goal, 1e-9)[:, None], np.minimum(to_goal, beyond_m)
-    )
-    return first & second
+    """(K,) bool: for each waypoint, whether no return lies on its legs (:func:`on_legs`)."""
+    return ~np.any(on_legs(points, waypoints, goal, half_width, beyond_m), axis=1)
 
 
 def find_gap_way(
@@ -145,22 +154,101 @@ def carried(way: GoalEstimate, odometry: Odometry, robot: Robot) -> GoalEstimate
     return GoalEstimate(carry_pose(way.pose, *base_motion(way.odometry, odometry, robot)), odometry)
 
 
-def still_open(
+def on_way(
     way: GoalEstimate,
     points: np.ndarray,
     goal: tuple[float, float],
     params: MixerParams,
     robot: Robot,
     leg: int = 1,
-) -> bool:
-    """Whether the held way is still clear of this scan's returns by the footprint and the
-    guard's margin: less than a way is found with, since a goal pose placed from a tag 5 m off
-    wanders by decimetres from one detection to the next, and would end a way found on its
-    edge at every other tick. On leg 1 both legs, on the others what is left of the way."""
+) -> np.ndarray:
+    """The returns on the held way, by the footprint and the guard's margin: less than a way
+    is found with, since a goal pose placed from a tag 5 m off wanders by decimetres from one
+    detection to the next, and would end a way found on its edge at every other tick. On leg
+    1 both legs, on the others what is left of the way."""
     x, y, _ = way.pose
     h = robot.footprint_radius_m + min(params.guard_margin_m, params.gap_margin_m)
     beyond = params.gap_beyond_m if leg == 1 else 0.0
-    return bool(legs_clear(points, np.array([[x, y]]), goal, h, beyond)[0])
+    return points[on_legs(points, np.array([[x, y]]), goal, h, beyond)[0]]
+
+
+def beams_of(
+    points: np.ndarray, scan: LaserSight, laser_x_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's beam in ``scan`` (-1 outside its field) and its range from the laser,
+    ``laser_x_m`` ahead of the base centre."""
+    dx, dy = points[:, 0] - laser_x_m, points[:, 1]
+    beam = np.rint((np.arctan2(dy, dx) - scan.angle_min) / scan.angle_increment).astype(int)
+    beam[(beam < 0) | (beam >= len(scan.ranges))] = -1
+    return beam, np.hypot(dx, dy)
+
+
+def laser_points(scan: LaserSight, laser_x_m: float) -> np.ndarray:
+    """(N, 2): the returns of ``scan`` in the robot frame, the laser ``laser_x_m`` ahead."""
+    theta = scan.angle_min + scan.angle_increment * np.arange(len(scan.ranges))
+    valid = np.isfinite(scan.ranges) & (scan.ranges < scan.range_max)
+    r, theta = scan.ranges[valid], theta[valid]
+    return np.column_stack([r * np.cos(theta) + laser_x_m, r * np.sin(theta)])
+
+
+def seen_past(
+    points: np.ndarray, scan: LaserSight, laser_x_m: float, margin_m: float, spread: int
+) -> np.ndarray:
+    """(N,) bool: which points lay where ``scan`` saw free: within its field and range, and
+    every beam within ``spread`` of their bearing ended more than ``margin_m`` beyond them (or
+    had no return)."""
+    beam, rng = beams_of(points, scan, laser_x_m)
+    # no return: free to its range; nearer than range_min (-inf) or NaN: no sight past
+    ranges = np.nan_to_num(scan.ranges, nan=0.0, posinf=scan.range_max, neginf=0.0)
+    past = (beam >= 0) & (rng + margin_m < scan.range_max)
+    for off in range(-spread, spread + 1):
+        at = np.clip(beam + off, 0, len(ranges) - 1)
+        past &= ranges[at] > rng + margin_m
+    return past
+
+
+def moved_in(
+    blocking: np.ndarray,
+    hold: GapHold,
+    laser: LaserSight | None,
+    params: MixerParams,
+    robot: Robot,
+) -> bool:
+    """Whether something moved onto the way: a return of the laser now within the footprint's
+    radius of one of ``blocking`` lies where the laser saw free when the hold began
+    (``hold.seen``, from ``hold.seen_from``): another robot (whose upper body only the depth
+    may see, over its base). Not what stood there unseen (hidden behind another, outside the
+    field, a table's top over its legs), nor what the laser returns nothing of (what only the
+    depth sees, or remembers of a robot gone on), nor anything without both scans."""
+    if laser is None or hold.seen is None or hold.seen_from is None or len(blocking) == 0:
+        return False
+    now = laser_points(laser, robot.laser_x_m)
+    if len(now) == 0:
+        return False
+    off = now[:, None, :] - blocking[None, :, :]
+    now = now[np.min(off[..., 0] ** 2 + off[..., 1] ** 2, axis=1) < robot.footprint_radius_m**2]
+    x, y, heading = hold.seen_from.pose  # the base then, in the robot frame now
+    rel = now - np.array([x, y])
+    c, s = math.cos(heading), math.sin(heading)
+    then = np.column_stack([c * rel[:, 0] + s * rel[:, 1], c * rel[:, 1] - s * rel[:, 0]])
+    spread = round(math.radians(params.gap_seen_spread_deg) / hold.seen.angle_increment)
+    return bool(np.any(seen_past(then, hold.seen, robot.laser_x_m, params.gap_moved_m, spread)))
+
+
+def taken(
+    way: GoalEstimate | None, t_s: float, laser: LaserSight | None, odometry: Odometry
+) -> GapHold:
+    """A hold begun at this tick on ``way`` (None: no hold), with the laser's scan of this
+    tick, by which it judges what comes onto its ways after (:func:`moved_in`)."""
+    if way is None:
+        return GapHold()
+    return GapHold(way, "going", t_s, seen=laser, seen_from=GoalEstimate((0.0, 0.0, 0.0), odometry))
+
+
+def backing_off(hold: GapHold, t_s: float, odometry: Odometry, params: MixerParams) -> GapHold:
+    """The base yields: ``gap_retreat_m`` back the way it came, facing away first."""
+    back = GoalEstimate((-params.gap_retreat_m, 0.0, math.pi), odometry)
+    return replace(hold, way=back, phase="backing", since_s=t_s, leg=1, waited_s=0.0)
 
 
 def held(
@@ -171,6 +259,7 @@ def held(
     goal: tuple[float, float],
     params: MixerParams,
     robot: Robot,
+    laser: LaserSight | None = None,
 ) -> GapHold:
     """The way held at this tick, its waypoint carried along the base's motion. Phases:
 
@@ -180,11 +269,17 @@ def held(
       than ``gap_lookahead_m`` at ``gap_speed_mps`` is given up (the guard holds the base);
     - ``waiting``: standing (another robot coming through the gap), going on as soon as the
       way is clear. After ``gap_patience`` of ``gap_wait_s``, past the gap (leg 3) the way
-      ends; before it the base yields:
+      ends; before it, for what did not move there (:func:`moved_in`: furniture unseen, a
+      table's top), the way ends too, and the spiral's entry, if due, goes ahead; else the
+      base yields (in the gap, on leg 2, always: the spiral has no room there):
     - ``backing``: it turns away and drives ``gap_retreat_m`` back the way it came, out of
       the other's way, then ``turning``: it turns in place to face the gap again;
     - ``yielded``: standing, it takes the first way the scan shows; after ``gap_wait_s`` it
       gives the gap up (the spiral's entry, if due, goes ahead).
+
+    What moved is judged by the laser's scan of the tick the hold began, kept through its
+    ways, back-offs and yields: by a later one, the other robot, standing or a few
+    centimetres on, would have stood there.
 
     Two robots that meet in a gap stand on each other's way: the one of less patience backs
     off and the other's way clears (:func:`patience_of`); if both back off at once, the first
@@ -192,43 +287,47 @@ def held(
     if hold.way is None:
         return GapHold()
     way = carried(hold.way, odometry, robot)
+    seen_from = None if hold.seen_from is None else carried(hold.seen_from, odometry, robot)
+    hold = replace(hold, way=way, seen_from=seen_from)
     since = t_s if hold.since_s is None else hold.since_s
     if hold.phase in ("backing", "turning"):
         if not at_goal(way.pose, params.pose_handoff_m, math.radians(params.pose_handoff_deg)):
-            return GapHold(way, hold.phase, since)
+            return replace(hold, since_s=since)
         if hold.phase == "backing":
-            return GapHold(GoalEstimate((0.0, 0.0, math.pi), odometry), "turning", t_s)
-        return GapHold(GoalEstimate((0.0, 0.0, 0.0), odometry), "yielded", t_s)
+            turned = GoalEstimate((0.0, 0.0, math.pi), odometry)
+            return replace(hold, way=turned, phase="turning", since_s=t_s)
+        return replace(
+            hold, way=GoalEstimate((0.0, 0.0, 0.0), odometry), phase="yielded", since_s=t_s
+        )
     if hold.phase == "yielded":
         other = find_gap_way(points, goal, odometry, params, robot)
         if other is not None:
-            return GapHold(other, "going", t_s)
-        return GapHold(way, "yielded", since) if t_s - since < params.gap_wait_s else GapHold()
+            return replace(hold, way=other, phase="going", since_s=t_s)
+        return replace(hold, since_s=since) if t_s - since < params.gap_wait_s else GapHold()
     if way.pose[0] <= 0.0 or math.hypot(way.pose[0], way.pose[1]) < params.pose_handoff_m:
-        return next_leg(hold, way, t_s, points, odometry, goal, params, robot)
+        return next_leg(hold, t_s, points, odometry, goal, params, robot)
     if hold.phase == "going" and t_s - since > params.gap_lookahead_m / params.gap_speed_mps:
         return GapHold()  # longer than the slowest leg takes: the guard holds the base
     waited = hold.waited_s + (t_s - since if hold.phase == "waiting" else 0.0)
-    if still_open(way, points, goal, params, robot, hold.leg):
+    blocking = on_way(way, points, goal, params, robot, hold.leg)
+    if len(blocking) == 0:
         if hold.phase == "going":
-            return GapHold(way, "going", since, hold.leg, hold.waited_s)
-        return GapHold(way, "going", t_s, hold.leg, waited)
+            return replace(hold, since_s=since)
+        return replace(hold, phase="going", since_s=t_s, waited_s=waited)
     if hold.phase == "going":
         other = find_gap_way(points, goal, odometry, params, robot)
         if other is not None:
-            return GapHold(other, "going", t_s)
-        return GapHold(way, "waiting", t_s, hold.leg, hold.waited_s)
+            return replace(hold, way=other, since_s=t_s, leg=1, waited_s=0.0)
+        return replace(hold, phase="waiting", since_s=t_s)
     if waited < params.gap_patience * params.gap_wait_s:
-        return GapHold(way, "waiting", since, hold.leg, hold.waited_s)
-    if hold.leg == 3:
-        return GapHold()
-    back = GoalEstimate((-params.gap_retreat_m, 0.0, math.pi), odometry)
-    return GapHold(back, "backing", t_s)
+        return replace(hold, since_s=since)
+    if hold.leg == 2 or (hold.leg == 1 and moved_in(blocking, hold, laser, params, robot)):
+        return backing_off(hold, t_s, odometry, params)
+    return GapHold()  # past the gap, or before it what did not move there: the spiral's way
 
 
 def next_leg(
     hold: GapHold,
-    way: GoalEstimate,
     t_s: float,
     points: np.ndarray,
     odometry: Odometry,
@@ -239,19 +338,19 @@ def next_leg(
     """At the end of the hold's leg: from the gap's middle on along the second leg, ``gap_beyond_m``
     (clear when the way was found: the far side of the gap, where the tag may still be hidden
     by what stood in it), waiting at once if a return has come onto it since. Past the gap, a
-    step of ``gap_beyond_m`` straight towards the goal: clear, the way ends and IBVS drives
-    on; else the step is waited on (the other robot, backing off: the spiral would take this
-    one round the wall), for the patience at most. No other gap is sought from there: one
-    found beside the other robot led along a cabinet's face into the guard's stop."""
-    x, y, heading = way.pose
+    step of ``gap_beyond_m`` straight towards the goal: clear, the way ends and IBVS drives on;
+    else it is waited on (the other robot, backing off: the spiral would take this one round
+    the wall), for the patience at most. No other gap is sought from there: one found beside
+    the other robot led along a cabinet's face into the guard's stop."""
+    x, y, heading = hold.way.pose
     if hold.leg > 1:
         x, y, heading = 0.0, 0.0, math.atan2(goal[1], goal[0])
     end = (x + params.gap_beyond_m * math.cos(heading), y + params.gap_beyond_m * math.sin(heading))
     step = GoalEstimate((*end, heading), odometry)
-    clear = still_open(step, points, goal, params, robot, hold.leg + 1)
+    clear = len(on_way(step, points, goal, params, robot, hold.leg + 1)) == 0
     if hold.leg == 1:
-        return GapHold(step, "going" if clear else "waiting", t_s, 2, hold.waited_s)
-    return GapHold() if clear else GapHold(step, "waiting", t_s, 3, hold.waited_s)
+        return replace(hold, way=step, phase="going" if clear else "waiting", since_s=t_s, leg=2)
+    return GapHold() if clear else replace(hold, way=step, phase="waiting", since_s=t_s, leg=3)
 
 
 def gap_command(hold: GapHold, params: MixerParams) -> tuple[float, float]:

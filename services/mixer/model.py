@@ -104,6 +104,8 @@ class MixerParams:
     gap_retreat_m: Positive
     gap_back_turn_deg: Degrees
     gap_cell_m: Positive
+    gap_moved_m: Positive
+    gap_seen_spread_deg: Degrees
     corridor_margin_m: NonNegative
     guard: bool
     guard_margin_m: NonNegative
@@ -185,6 +187,20 @@ class MixerInputs:
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     dt_s: float | None = None  # until the next tick; None: 1/rate_hz
     stale: bool = False  # an input stopped coming (its stage died): stop
+    laser: LaserSight | None = None  # the laser's own scan (``take_the_gap`` only)
+
+
+@dataclass(frozen=True)
+class LaserSight:
+    """One scan of the laser alone, not fused with the depth's returns: ``ranges`` per beam
+    (inf where a beam has none), its beams' angles and its range. The gap behaviour keeps the
+    one of the tick a way was first taken, to tell a return that has come into a place the laser saw
+    free then (another robot) from one that was only unseen (services/mixer/gap.py)."""
+
+    ranges: np.ndarray
+    angle_min: float
+    angle_increment: float
+    range_max: float
 
 
 @dataclass(frozen=True)
@@ -215,14 +231,18 @@ class GapHold:
     waypoint the base drives to (None: no way held), the phase (``going``, ``waiting``,
     ``backing``, ``turning`` or ``yielded``: :func:`services.mixer.gap.held`), since when the
     phase has lasted (s), which leg the waypoint ends (1 the gap's middle, 2
-    the second leg's end beyond it, 3 a step on towards the goal past the gap), and how long
-    the base has waited on this way before (s: a way on the edge of clear comes and goes)."""
+    the second leg's end beyond it, 3 a step on towards the goal past the gap), how long
+    the base has waited on this way before (s: a way on the edge of clear comes and goes),
+    the laser's own scan of the tick the hold began, and where the base stood then (its
+    pose in the robot frame, carried along like the waypoint)."""
 
     way: GoalEstimate | None = None
     phase: str = "going"
     since_s: float | None = None
     leg: int = 1
     waited_s: float = 0.0
+    seen: LaserSight | None = field(default=None, compare=False)
+    seen_from: GoalEstimate | None = None
 
     @property
     def standing(self) -> bool:

@@ -48,6 +48,7 @@ from services.mixer.leave import stuck_on_circle
 from services.mixer.model import (
     PARAMS_FILE,
     Goal,
+    LaserSight,
     MixerInputs,
     MixerParams,
     MixerState,
@@ -66,6 +67,12 @@ INPUTS = (
     "scan_fused",
 )
 COMMANDS = ("ibvs_cmd", "spiral_cmd")
+
+
+def inputs_of(params: MixerParams) -> tuple[str, ...]:
+    """The keys the mixer reads: with ``take_the_gap``, the laser's own scan too (it tells a
+    robot come into a gap from furniture unseen before: services/mixer/gap.py)."""
+    return (*INPUTS, "scan") if params.take_the_gap else INPUTS
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -92,6 +99,7 @@ class Latest:
     visible: bool = False
     odometry: Odometry | None = None
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    laser: LaserSight | None = None  # the laser's own scan (take_the_gap only)
     scan_stamp_ns: int = -1  # of the spiral command in hand: the scan it came from
     image_stamp_ns: int = -1  # of the IBVS command in hand: the image it came from
     state: MixerState = field(default_factory=MixerState)
@@ -149,6 +157,11 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             robot.laser_x_m,
         )
 
+    def on_raw_laser(msg: LaserScan) -> None:
+        latest.laser = LaserSight(
+            np.asarray(msg.ranges, float), msg.angle_min, msg.angle_increment, msg.range_max
+        )
+
     def on_features(msg: Float32MultiArray) -> None:
         s = np.asarray(msg.data)
         latest.visible = bool(np.all(np.isfinite(s)))
@@ -173,7 +186,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             stamp_ns, arrived_s = heard[topic]
             return now_ns - stamp_ns > limit_ns or wall_s - arrived_s > params.input_timeout_s
 
-        old = sorted(topic for topic in INPUTS if too_old(topic))
+        old = sorted(topic for topic in inputs_of(params) if too_old(topic))
         say_stale(now_ns, old)
         return bool(old)
 
@@ -224,6 +237,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
             latest.points,
             dt_s(),
             stale(stamp_ns),
+            latest.laser,
         )
         before = latest.state
         latest.state, out = step(before, inputs, params, goal, robot)
@@ -278,6 +292,18 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         "vf": on_features,
         "scan_fused": on_laser,
     }
+    needs = {
+        "joint_states": EVERY_TICK,
+        "ibvs_cmd": IMAGE_CHAIN,
+        "vf": IMAGE_CHAIN,
+        "spiral_cmd": SCAN_CHAIN,
+        "spiral_center": SCAN_CHAIN,
+        "nb_obst": SCAN_CHAIN,
+        "scan_fused": SCAN_CHAIN,
+    }
+    if "scan" in inputs_of(params):
+        handlers["scan"] = on_raw_laser
+        needs["scan"] = SCAN_CHAIN
     for topic, handler in handlers.items():
         node.on(topic, handler)
         node.on(topic, lambda msg, topic=topic: hear(topic, msg.header.stamp.ns))
@@ -288,15 +314,7 @@ def build(node: Node, params: MixerParams, args: argparse.Namespace) -> None:
         topics=COMMANDS,  # realtime: at once on a new command too (latency), not only the timer
         period_s=params.period_s,
         when=every_tick,
-        needs={
-            "joint_states": EVERY_TICK,
-            "ibvs_cmd": IMAGE_CHAIN,
-            "vf": IMAGE_CHAIN,
-            "spiral_cmd": SCAN_CHAIN,
-            "spiral_center": SCAN_CHAIN,
-            "nb_obst": SCAN_CHAIN,
-            "scan_fused": SCAN_CHAIN,
-        },
+        needs=needs,
     )
 
 

@@ -68,6 +68,7 @@ def inputs_at(stamp_ns: int) -> dict[str, Message]:
         "spiral_center": Float32MultiArray(header, [math.nan, math.nan]),
         "nb_obst": Int32(header, 0),
         "scan_fused": scan,
+        "scan": scan,
         "joint_states": JointState(header, joints, [0.0] * len(joints)),
     }
 
@@ -118,16 +119,11 @@ def mixer(router, namespace, client) -> Iterator[Callable[[str], Mixer]]:
     started: list[tuple[Node, threading.Event, threading.Thread, list]] = []
     sessions: list[zenoh.Session] = []
 
-    def start(clock_mode: str) -> Mixer:
+    def start(clock_mode: str, *overrides: str) -> Mixer:
+        sets = [f"input_timeout_s={INPUT_TIMEOUT_S}", *overrides]
         args = mixer_node.SERVICE.parser().parse_args(
-            [
-                "--target",
-                str(resolve("empty")),
-                "--clock",
-                clock_mode,
-                "--set",
-                f"input_timeout_s={INPUT_TIMEOUT_S}",
-            ]
+            ["--target", str(resolve("empty")), "--clock", clock_mode]
+            + [arg for name in sets for arg in ("--set", name)]
         )
         params = mixer_node.SERVICE.load_params(args)
         session = zenoh.open(client_config(router))
@@ -149,7 +145,7 @@ def mixer(router, namespace, client) -> Iterator[Callable[[str], Mixer]]:
             topic: client.declare_publisher(
                 TOPICS[topic].key(namespace), congestion_control=zenoh.CongestionControl.BLOCK
             )
-            for topic in (*mixer_node.INPUTS, "clock")
+            for topic in (*mixer_node.INPUTS, "scan", "clock")
         }
         stop = threading.Event()
         thread = threading.Thread(target=node.spin, args=(stop,), daemon=True)
@@ -269,3 +265,25 @@ def test_realtime_staleness_counts_the_wall_time_since_arrival(mixer) -> None:
     m.heard.forget("mix_status")
     m.node.monotonic.now_s += 10 * INPUT_TIMEOUT_S  # the newest input arrived this long ago
     assert m.heard.until(status_at(stamp_ns, lambda c: c == "stale")), "never judged stale"
+
+
+def test_with_take_the_gap_the_mixer_reads_the_lasers_own_scan_and_stops_without_it(
+    mixer,
+) -> None:
+    """The gap behaviour tells a robot come into a gap by the laser's own scan (not fused):
+    with it on, a mixer that gets every other input but not that scan is stale, as for any
+    stage that died, and fresh once it comes."""
+    late_ns = NS_PER_S  # past input_timeout_s: what has not come by now is stale
+    gap = mixer("realtime", "take_the_gap=true")
+    publish_tick(gap, late_ns)
+    assert gap.heard.until(status_at(late_ns, lambda c: c == "stale"))
+    after_ns = late_ns + PERIOD_NS
+    publish_tick(gap, after_ns, topics=(*mixer_node.INPUTS, "scan"))
+    assert gap.heard.until(status_at(after_ns, lambda c: c != "stale"))
+
+
+def test_without_take_the_gap_the_lasers_own_scan_is_not_an_input(mixer) -> None:
+    plain = mixer("realtime")
+    late_ns = NS_PER_S
+    publish_tick(plain, late_ns)
+    assert plain.heard.until(status_at(late_ns, lambda c: c != "stale"))

@@ -19,9 +19,10 @@ from services.mixer.gap import (
     held,
     legs_clear,
     patience_of,
+    taken,
 )
 from services.mixer.guard import scan_points
-from services.mixer.model import GapHold, MixerState
+from services.mixer.model import GapHold, LaserSight, MixerState
 from tests.controllers.test_mixer_remedies import (
     DEFAULT,
     GOAL,
@@ -30,7 +31,7 @@ from tests.controllers.test_mixer_remedies import (
     features_from,
     inputs,
 )
-from tests.laser_processing.scans import Laser, box, scan
+from tests.laser_processing.scans import Circle, Laser, box, scan
 
 GAP = replace(DEFAULT, take_the_gap=True)  # a candidate, off in the default profile for now
 LASER = Laser.of(ROBOT)
@@ -62,6 +63,16 @@ def points_of(shapes: list, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) 
     )
 
 
+def sight(shapes: list, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> LaserSight:
+    """The laser's own scan from ``pose``, as the mixer keeps it."""
+    return LaserSight(
+        scan(shapes, pose, LASER), LASER.angle_min, LASER.angle_increment, LASER.range_max
+    )
+
+
+OTHER_ROBOT = box((2.0, 0.0), (0.3, 0.3))  # another robot's body, come into the doorway
+
+
 def test_the_way_runs_through_the_middle_of_a_doorway_the_footprint_fits() -> None:
     points = points_of(doorway(1.0))
     way = find_gap_way(points, (4.5, 0.4), START, DEFAULT, ROBOT)
@@ -88,22 +99,23 @@ def test_no_way_into_an_obstacle_nor_beyond_the_goal() -> None:
 
 
 def test_a_way_is_given_up_for_another_then_waited_on_then_yielded() -> None:
-    """A return on the legs: another way if there is one; with none the base stands, for its
-    patience, then goes back gap_retreat_m facing away, turns round and waits for a way."""
+    """A return that moved onto the legs: another way if there is one; with none the base
+    stands, for its patience, then goes back gap_retreat_m facing away, turns round and waits
+    for a way."""
     clear = points_of(doorway(1.0))
     goal = (4.5, 0.0)
-    way = find_gap_way(clear, goal, START, DEFAULT, ROBOT)
-    hold = GapHold(way, "going", 0.0)
+    hold = taken(find_gap_way(clear, goal, START, DEFAULT, ROBOT), 0.0, sight(doorway(1.0)), START)
     assert held(hold, 0.1, clear, START, goal, DEFAULT, ROBOT).phase == "going"
-    robot_in_gap = np.vstack([clear, [[2.0, 0.0], [2.0, 0.1], [2.0, -0.1]]])
-    waiting = held(hold, 0.1, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    robot_in_gap = points_of([*doorway(1.0), OTHER_ROBOT])
+    now = sight([*doorway(1.0), OTHER_ROBOT])
+    waiting = held(hold, 0.1, robot_in_gap, START, goal, DEFAULT, ROBOT, now)
     assert (waiting.phase, waiting.since_s) == ("waiting", 0.1)
     assert gap_command(waiting, DEFAULT) == (0.0, 0.0)
     patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
-    still = held(waiting, 0.1 + patience - 0.01, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    still = held(waiting, 0.1 + patience - 0.01, robot_in_gap, START, goal, DEFAULT, ROBOT, now)
     assert still.phase == "waiting"
     assert held(waiting, 0.2, clear, START, goal, DEFAULT, ROBOT).phase == "going"
-    backing = held(waiting, 0.1 + patience, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    backing = held(waiting, 0.1 + patience, robot_in_gap, START, goal, DEFAULT, ROBOT, now)
     assert backing.phase == "backing"
     assert backing.way.pose == pytest.approx((-DEFAULT.gap_retreat_m, 0.0, math.pi))
     v, omega = gap_command(backing, DEFAULT)
@@ -118,6 +130,52 @@ def test_a_way_is_given_up_for_another_then_waited_on_then_yielded() -> None:
     assert held(yielded, 7.1, clear, START, goal, DEFAULT, ROBOT).phase == "going"
     late = 7.0 + DEFAULT.gap_wait_s
     assert held(yielded, late, robot_in_gap, START, goal, DEFAULT, ROBOT).way is None
+
+
+def test_before_the_gap_the_base_yields_only_to_what_moved_onto_the_way() -> None:
+    """The same box on the second leg, waited on for the patience; then the base backs off
+    where the laser saw its place free when the hold began (it came there: another robot);
+    the way ends (the spiral goes round) where the laser did not see that place then (from
+    2 m to the left, behind a cabinet), for a table's top over legs that stood (the laser
+    sees under the top), for what only the fused scan has (the depth's memory of a robot gone
+    on), and with no laser scan. Backing off and coming back before a table's top kept a
+    robot of seed 211 from its goal for the whole run."""
+    goal = (4.5, 0.0)
+    shapes = doorway(1.0)
+    way = find_gap_way(points_of(shapes), goal, START, DEFAULT, ROBOT)
+    beyond = box((2.6, 0.0), (0.2, 0.3))
+    legs = [Circle((2.6, y), 0.02) for y in (-0.13, 0.13)]
+    left = (0.0, 2.0, 0.0)
+    came = taken(way, 0.0, sight(shapes), START)
+    cases = {  # (the hold, the fused returns, the laser's own scan now)
+        "came": (came, points_of([*shapes, beyond]), sight([*shapes, beyond])),
+        "hidden": (
+            replace(came, seen=sight(shapes, left), seen_from=GoalEstimate(left, START)),
+            points_of([*shapes, beyond]),
+            sight([*shapes, beyond]),
+        ),
+        "table": (
+            taken(way, 0.0, sight([*shapes, *legs]), START),
+            points_of([*shapes, *legs, beyond]),
+            sight([*shapes, *legs]),
+        ),
+        "remembered": (came, points_of([*shapes, beyond]), sight(shapes)),
+        "no scan": (came, points_of([*shapes, beyond]), None),
+    }
+    patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
+    after = {}
+    for name, (hold, points, now) in cases.items():
+        waiting = held(hold, 0.1, points, START, goal, DEFAULT, ROBOT, now)
+        assert waiting.phase == "waiting", name
+        later = held(waiting, 0.1 + patience, points, START, goal, DEFAULT, ROBOT, now)
+        after[name] = later.phase if later.way is not None else None
+    assert after == {
+        "came": "backing",
+        "hidden": None,
+        "table": None,
+        "remembered": None,
+        "no scan": None,
+    }
 
 
 def test_at_the_gaps_middle_the_way_goes_on_along_its_second_leg() -> None:
@@ -157,14 +215,15 @@ def test_past_the_gap_a_return_on_the_way_to_the_goal_is_waited_on_then_left_to_
     way to the goal (the other robot backing off) is waited on for the patience, no longer;
     with the way clear the hold ends at once (IBVS drives on)."""
     goal = (3.0, 0.0)
-    end = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "going", 0.0, leg=2)
+    end = replace(taken(GoalEstimate((0.0, 0.0, 0.0), START), 0.0, sight([]), START), leg=2)
     assert held(end, 1.0, np.zeros((0, 2)), START, goal, DEFAULT, ROBOT).way is None
-    other_robot = np.array([[0.8, y] for y in np.linspace(-0.25, 0.25, 11)])
-    waiting = held(end, 1.0, other_robot, START, goal, DEFAULT, ROBOT)
+    backing_off = [box((0.95, 0.0), (0.3, 0.5))]
+    other, now = points_of(backing_off), sight(backing_off)
+    waiting = held(end, 1.0, other, START, goal, DEFAULT, ROBOT, now)
     assert (waiting.phase, waiting.leg) == ("waiting", 3)
     patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
-    assert held(waiting, 1.0 + patience - 0.01, other_robot, START, goal, DEFAULT, ROBOT).standing
-    assert held(waiting, 1.0 + patience, other_robot, START, goal, DEFAULT, ROBOT).way is None
+    assert held(waiting, 1.0 + patience - 0.01, other, START, goal, DEFAULT, ROBOT, now).standing
+    assert held(waiting, 1.0 + patience, other, START, goal, DEFAULT, ROBOT, now).way is None
 
 
 def test_a_way_on_the_edge_of_clear_counts_every_wait_towards_the_patience() -> None:
@@ -172,15 +231,17 @@ def test_a_way_on_the_edge_of_clear_counts_every_wait_towards_the_patience() -> 
     goes (the other robot's edge on the way's) does not hold the base for good."""
     clear = points_of(doorway(1.0))
     goal = (4.5, 0.0)
-    robot_in_gap = np.vstack([clear, [[2.0, 0.0], [2.0, 0.1], [2.0, -0.1]]])
-    hold = GapHold(find_gap_way(clear, goal, START, DEFAULT, ROBOT), "going", 0.0)
+    robot_in_gap = points_of([*doorway(1.0), OTHER_ROBOT])
+    now = sight([*doorway(1.0), OTHER_ROBOT])
+    way = find_gap_way(clear, goal, START, DEFAULT, ROBOT)
+    hold = taken(way, 0.0, sight(doorway(1.0)), START)
     patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
-    hold = held(hold, 0.0, robot_in_gap, START, goal, DEFAULT, ROBOT)  # waits from 0
+    hold = held(hold, 0.0, robot_in_gap, START, goal, DEFAULT, ROBOT, now)  # waits from 0
     hold = held(hold, 0.6 * patience, clear, START, goal, DEFAULT, ROBOT)  # on, for a tick
     assert hold.phase == "going"
-    hold = held(hold, 0.6 * patience + 0.01, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    hold = held(hold, 0.6 * patience + 0.01, robot_in_gap, START, goal, DEFAULT, ROBOT, now)
     assert hold.phase == "waiting"
-    hold = held(hold, 1.1 * patience, robot_in_gap, START, goal, DEFAULT, ROBOT)
+    hold = held(hold, 1.1 * patience, robot_in_gap, START, goal, DEFAULT, ROBOT, now)
     assert hold.phase == "backing"  # 0.6 + 0.5 of the patience waited
 
 
