@@ -32,6 +32,7 @@ import numpy as np
 from common.odometry import Odometry, base_motion
 from common.robot import Robot
 from services.mixer.approach import GoalEstimate, at_goal, carry_pose, posture_command
+from services.mixer.guard import scan_points
 from services.mixer.model import GapHold, LaserSight, MixerParams
 
 
@@ -183,14 +184,6 @@ def beams_of(
     return beam, np.hypot(dx, dy)
 
 
-def laser_points(scan: LaserSight, laser_x_m: float) -> np.ndarray:
-    """(N, 2): the returns of ``scan`` in the robot frame, the laser ``laser_x_m`` ahead."""
-    theta = scan.angle_min + scan.angle_increment * np.arange(len(scan.ranges))
-    valid = np.isfinite(scan.ranges) & (scan.ranges < scan.range_max)
-    r, theta = scan.ranges[valid], theta[valid]
-    return np.column_stack([r * np.cos(theta) + laser_x_m, r * np.sin(theta)])
-
-
 def seen_past(
     points: np.ndarray, scan: LaserSight, laser_x_m: float, margin_m: float, spread: int
 ) -> np.ndarray:
@@ -222,7 +215,10 @@ def moved_in(
     depth sees, or remembers of a robot gone on), nor anything without both scans."""
     if laser is None or hold.seen is None or hold.seen_from is None or len(blocking) == 0:
         return False
-    now = laser_points(laser, robot.laser_x_m)
+    # the raw scan marks a return nearer than its range_min -inf: every finite one counts
+    now = scan_points(
+        laser.ranges, laser.angle_min, laser.angle_increment, 0.0, laser.range_max, robot.laser_x_m
+    )
     if len(now) == 0:
         return False
     off = now[:, None, :] - blocking[None, :, :]
