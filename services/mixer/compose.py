@@ -43,7 +43,7 @@ from services.mixer.criteria import (
 )
 from services.mixer.entry import near_enough, obstacle_closing, out_of_the_way, stands_still
 from services.mixer.fresh_features import fresh_ibvs_command
-from services.mixer.gap import find_gap_way, gap_command, held, taken
+from services.mixer.gap import find_gap_way, gap_command, held, remembered, taken
 from services.mixer.guard import guarded
 from services.mixer.leave import (
     leave_the_turn,
@@ -240,7 +240,7 @@ def step(
         on,
         through_gap,
     )
-    hold = gap[0] if machine not in SPIRAL_STATES else GapHold()
+    hold = gap[0] if machine not in SPIRAL_STATES else GapHold(given_up_at=gap[0].given_up_at)
     clear_since = turn_since = None
     if "leave_when_clear" in on:
         machine, clear_since = leave_when_clear(machine, state, inputs, params)
@@ -358,10 +358,13 @@ def held_gap(
     a one-element list, and the question the transition asks when an entry is due
     (:func:`transition`): a way held, or, with none, one the scan shows (searched only then),
     which it puts in the list."""
-    if "take_the_gap" not in on or goal_pose is None or inputs.odometry is None:
-        return [GapHold()], None
+    if "take_the_gap" not in on or inputs.odometry is None:
+        return [GapHold(given_up_at=state.gap.given_up_at)], None
+    memory = remembered(state.gap.given_up_at, inputs.odometry, params, robot)
+    if goal_pose is None:
+        return [GapHold(given_up_at=memory)], None  # no way without a goal
     goal_xy = goal_pose.pose[:2]
-    hold = GapHold()
+    hold = GapHold(given_up_at=memory)
     if state.state not in SPIRAL_STATES:
         hold = held(
             state.gap,
@@ -376,9 +379,10 @@ def held_gap(
     gap = [hold]
 
     def through_gap() -> bool:
-        if gap[0].way is None:
-            way = find_gap_way(inputs.points, goal_xy, inputs.odometry, params, robot)
-            gap[0] = taken(way, inputs.t_s, inputs.laser, inputs.odometry)
+        if gap[0].way is None and gap[0].phase != "given_up":
+            avoid = gap[0].given_up_at
+            way = find_gap_way(inputs.points, goal_xy, inputs.odometry, params, robot, avoid)
+            gap[0] = taken(way, inputs.t_s, inputs.laser, inputs.odometry, avoid)
         return gap[0].way is not None
 
     return gap, through_gap

@@ -44,6 +44,20 @@ def patience_of(name: str) -> float:
     return int.from_bytes(digest[:8], "big") / 2**64
 
 
+def patience_s(hold: GapHold, params: MixerParams) -> float:
+    """How long the base waits on a blocked way before it yields: ``gap_patience`` of
+    ``gap_wait_s``, and after each back-off a fraction drawn again from it and their count:
+    two robots whose patience came out close and who yielded together then differ."""
+    if hold.yields == 0:
+        return params.gap_patience * params.gap_wait_s
+    return patience_of(f"{params.gap_patience!r}/{hold.yields}") * params.gap_wait_s
+
+
+def nearest_m(points: np.ndarray) -> float:
+    """The distance from the base to the nearest of ``points`` (inf for none)."""
+    return float(np.min(np.hypot(points[:, 0], points[:, 1]))) if len(points) else math.inf
+
+
 def half_width_m(params: MixerParams, robot: Robot) -> float:
     """The clearance a leg keeps from every return: the footprint's radius and the margin."""
     return robot.footprint_radius_m + params.gap_margin_m
@@ -121,16 +135,45 @@ def legs_clear(
     return ~np.any(on_legs(points, waypoints, goal, half_width, beyond_m), axis=1)
 
 
+def segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """(K, N): the distance from each of ``points`` (N, 2) to each segment ``start`` →
+    ``end`` (K, 2 each), its ends included."""
+    span = end - start
+    rel = points[None, :, :] - start[:, None, :]
+    length2 = np.maximum(span[:, 0] ** 2 + span[:, 1] ** 2, 1e-12)[:, None]
+    along = np.clip(
+        (rel[..., 0] * span[:, None, 0] + rel[..., 1] * span[:, None, 1]) / length2, 0.0, 1.0
+    )
+    off_x = rel[..., 0] - along * span[:, None, 0]
+    off_y = rel[..., 1] - along * span[:, None, 1]
+    return np.hypot(off_x, off_y)
+
+
+def legs_distance(
+    places: np.ndarray, waypoints: np.ndarray, goal: tuple[float, float], beyond_m: float
+) -> np.ndarray:
+    """(K,): for each waypoint, the distance from the nearest of ``places`` to its legs (base
+    to it, then towards ``goal`` for ``beyond_m``), their ends included."""
+    onward = np.asarray(goal, float)[None, :] - waypoints
+    to_goal = np.maximum(np.hypot(onward[:, 0], onward[:, 1]), 1e-9)[:, None]
+    beyond = waypoints + onward / to_goal * np.minimum(to_goal, beyond_m)
+    first = segment_distance(places, np.zeros_like(waypoints), waypoints)
+    second = segment_distance(places, waypoints, beyond)
+    return np.min(np.minimum(first, second), axis=1)
+
+
 def find_gap_way(
     points: np.ndarray,
     goal: tuple[float, float],
     odometry: Odometry,
     params: MixerParams,
     robot: Robot,
+    avoid: tuple[GoalEstimate, ...] = (),
 ) -> GoalEstimate | None:
     """The waypoint of the shortest way of two clear legs through a gap's middle at least
     ``gap_ahead_m`` ahead of the base and nearer than the goal (its pose headed along the
-    second leg, at these wheel angles), or None."""
+    second leg, at these wheel angles), none whose legs pass within ``gap_tabu_m`` of a
+    place in ``avoid`` (where ways were given up), or None."""
     h = half_width_m(params, robot)
     points = thinned(points, params.gap_cell_m)
     middles = gap_middles(points, h, params.gap_max_width_m, params.gap_lookahead_m)
@@ -140,6 +183,11 @@ def find_gap_way(
             np.hypot(middles[:, 0], middles[:, 1]) < math.hypot(gx, gy)
         )
         middles = middles[ahead]
+    if avoid and len(middles):
+        places = np.array([carried(a, odometry, robot).pose[:2] for a in avoid])
+        middles = middles[
+            legs_distance(places, middles, goal, params.gap_beyond_m) >= params.gap_tabu_m
+        ]
     middles = middles[legs_clear(points, middles, goal, h, params.gap_beyond_m)]
     if len(middles) == 0:
         return None
@@ -162,13 +210,14 @@ def on_way(
     params: MixerParams,
     robot: Robot,
     leg: int = 1,
+    widen_m: float = 0.0,
 ) -> np.ndarray:
-    """The returns on the held way, by the footprint and the guard's margin: less than a way
-    is found with, since a goal pose placed from a tag 5 m off wanders by decimetres from one
-    detection to the next, and would end a way found on its edge at every other tick. On leg
-    1 both legs, on the others what is left of the way."""
+    """The returns on the held way, by the footprint and the guard's margin (and ``widen_m``):
+    less than a way is found with, since a goal pose placed from a tag 5 m off wanders by
+    decimetres from one detection to the next, and would end a way found on its edge at every
+    other tick. On leg 1 both legs, on the others what is left of the way."""
     x, y, _ = way.pose
-    h = robot.footprint_radius_m + min(params.guard_margin_m, params.gap_margin_m)
+    h = robot.footprint_radius_m + min(params.guard_margin_m, params.gap_margin_m) + widen_m
     beyond = params.gap_beyond_m if leg == 1 else 0.0
     return points[on_legs(points, np.array([[x, y]]), goal, h, beyond)[0]]
 
@@ -231,23 +280,105 @@ def moved_in(
     return bool(np.any(seen_past(then, hold.seen, robot.laser_x_m, params.gap_moved_m, spread)))
 
 
+def in_the_way(
+    hold: GapHold,
+    way: GoalEstimate,
+    points: np.ndarray,
+    goal: tuple[float, float],
+    laser: LaserSight | None,
+    params: MixerParams,
+    robot: Robot,
+    leg: int,
+) -> np.ndarray:
+    """The returns that block ``way`` (:func:`on_way`); past the gap (leg 3) also what moved
+    there (:func:`moved_in`) within ``gap_beside_m`` more of it: the other robot beside the
+    gap's far side, which the spiral's entry would take this one round, its tag lost."""
+    blocking = on_way(way, points, goal, params, robot, leg)
+    if leg < 3 or len(blocking) or params.gap_beside_m <= 0.0:
+        return blocking
+    beside = on_way(way, points, goal, params, robot, leg, params.gap_beside_m)
+    return beside if moved_in(beside, hold, laser, params, robot) else blocking
+
+
 def taken(
-    way: GoalEstimate | None, t_s: float, laser: LaserSight | None, odometry: Odometry
+    way: GoalEstimate | None,
+    t_s: float,
+    laser: LaserSight | None,
+    odometry: Odometry,
+    given_up_at: tuple[GoalEstimate, ...] = (),
 ) -> GapHold:
     """A hold begun at this tick on ``way`` (None: no hold), with the laser's scan of this
-    tick, by which it judges what comes onto its ways after (:func:`moved_in`)."""
+    tick, by which it judges what comes onto its ways after (:func:`moved_in`), and the gaps
+    given up before."""
     if way is None:
-        return GapHold()
-    return GapHold(way, "going", t_s, seen=laser, seen_from=GoalEstimate((0.0, 0.0, 0.0), odometry))
+        return GapHold(given_up_at=given_up_at)
+    return GapHold(
+        way,
+        "going",
+        t_s,
+        seen=laser,
+        seen_from=GoalEstimate((0.0, 0.0, 0.0), odometry),
+        given_up_at=given_up_at,
+    )
 
 
-def backing_off(hold: GapHold, t_s: float, odometry: Odometry, params: MixerParams) -> GapHold:
-    """The base yields: ``gap_retreat_m`` back the way it came, facing away first."""
+def backing_off(
+    hold: GapHold, t_s: float, odometry: Odometry, params: MixerParams, giving_up: bool = False
+) -> GapHold:
+    """The base yields: ``gap_retreat_m`` back the way it came, facing away first; or, when
+    ``giving_up`` the gap for what stood on its way, backs out of where the way ended, as
+    far towards where the hold began (the way it came, curved as it was)."""
     back = GoalEstimate((-params.gap_retreat_m, 0.0, math.pi), odometry)
-    return replace(hold, way=back, phase="backing", since_s=t_s, leg=1, waited_s=0.0)
+    if giving_up and hold.seen_from is not None:
+        x, y, _ = hold.seen_from.pose
+        towards = math.atan2(y, x)
+        far = min(params.gap_retreat_m, math.hypot(x, y))
+        back = GoalEstimate((far * math.cos(towards), far * math.sin(towards), towards), odometry)
+    return replace(
+        hold,
+        way=back,
+        phase="backing",
+        since_s=t_s,
+        leg=1,
+        waited_s=0.0,
+        giving_up=giving_up,
+        yields=hold.yields + 1,
+        nearest_m=None,
+    )
 
 
 def held(
+    hold: GapHold,
+    t_s: float,
+    points: np.ndarray,
+    odometry: Odometry,
+    goal: tuple[float, float],
+    params: MixerParams,
+    robot: Robot,
+    laser: LaserSight | None = None,
+) -> GapHold:
+    """The way held at this tick (:func:`phase_of`), with the places where ways were given up
+    so far: no way is taken through one again (``gap_tabu_m``; seed 137's room_011 came back
+    round the tables to the same pocket), each kept while within twice ``gap_lookahead_m``."""
+    new = phase_of(hold, t_s, points, odometry, goal, params, robot, laser)
+    memory = remembered(hold.given_up_at, odometry, params, robot)
+    if new.giving_up and not hold.giving_up:
+        memory = (*memory, GoalEstimate((0.0, 0.0, 0.0), odometry))
+    return replace(new, given_up_at=memory)
+
+
+def remembered(
+    places: tuple[GoalEstimate, ...], odometry: Odometry, params: MixerParams, robot: Robot
+) -> tuple[GoalEstimate, ...]:
+    """The places where ways were given up, carried along the base's motion since the last
+    tick (every tick: the odometry's motion between two readings is an arc, so a place carried
+    once over a long drive would land anywhere), those within twice ``gap_lookahead_m``."""
+    near = 2.0 * params.gap_lookahead_m
+    moved = (carried(p, odometry, robot) for p in places)
+    return tuple(p for p in moved if math.hypot(p.pose[0], p.pose[1]) < near)
+
+
+def phase_of(
     hold: GapHold,
     t_s: float,
     points: np.ndarray,
@@ -262,16 +393,24 @@ def held(
     - ``going``: to the waypoint; once the base has come level with it (or within
       ``pose_handoff_m``), on to the next leg (:func:`next_leg`). When a return comes onto
       the way, another way if the scan shows one, else ``waiting``. A leg that lasts longer
-      than ``gap_lookahead_m`` at ``gap_speed_mps`` is given up (the guard holds the base);
+      than ``gap_lookahead_m`` at ``gap_speed_mps`` is given up (the guard holds the base:
+      ``given_up``, below);
     - ``waiting``: standing (another robot coming through the gap), going on as soon as the
-      way is clear. After ``gap_patience`` of ``gap_wait_s``, past the gap (leg 3) the way
-      ends; before it, for what did not move there (:func:`moved_in`: furniture unseen, a
-      table's top), the way ends too, and the spiral's entry, if due, goes ahead; else the
-      base yields (in the gap, on leg 2, always: the spiral has no room there):
+      way is clear. After ``gap_patience`` of ``gap_wait_s``, for what did not move there
+      (:func:`moved_in`: furniture unseen, a table's top) before or past the gap, the gap is
+      given up (``given_up``, below), and the spiral's entry, if due, goes ahead; for what
+      moved there, past the gap (leg 3) the way ends, and before it the base yields (in the
+      gap, on leg 2, always: the spiral has no room there):
     - ``backing``: it turns away and drives ``gap_retreat_m`` back the way it came, out of
-      the other's way, then ``turning``: it turns in place to face the gap again;
+      the other's way, then ``turning``: it turns in place to face the gap again (each of
+      the two given up after as long as a leg, the guard holding the base);
     - ``yielded``: standing, it takes the first way the scan shows; after ``gap_wait_s`` it
-      gives the gap up (the spiral's entry, if due, goes ahead).
+      gives the gap up (the spiral's entry, if due, goes ahead);
+    - ``given_up``: no way held, and none sought until the spiral has been entered: a way
+      given up for what did not move there is first backed out of
+      (``backing``, ``turning``), since where it ended, short of a face the depth or the
+      laser showed late, the spiral had no room (seed 137's room_011: wedged at a table's
+      corner, 0.07 m off, for 130 s).
 
     What moved is judged by the laser's scan of the tick the hold began, kept through its
     ways, back-offs and yields: by a later one, the other robot, standing or a few
@@ -281,45 +420,56 @@ def held(
     off and the other's way clears (:func:`patience_of`); if both back off at once, the first
     to have turned round finds its way clear, and the other, yielded, waits for it."""
     if hold.way is None:
-        return GapHold()
+        return hold if hold.phase == "given_up" else GapHold()
     way = carried(hold.way, odometry, robot)
     seen_from = None if hold.seen_from is None else carried(hold.seen_from, odometry, robot)
     hold = replace(hold, way=way, seen_from=seen_from)
     since = t_s if hold.since_s is None else hold.since_s
     if hold.phase in ("backing", "turning"):
-        if not at_goal(way.pose, params.pose_handoff_m, math.radians(params.pose_handoff_deg)):
+        there = at_goal(way.pose, params.pose_handoff_m, math.radians(params.pose_handoff_deg))
+        if not there and t_s - since <= params.gap_lookahead_m / params.gap_speed_mps:
             return replace(hold, since_s=since)
-        if hold.phase == "backing":
+        if hold.phase == "backing" and there:
             turned = GoalEstimate((0.0, 0.0, math.pi), odometry)
             return replace(hold, way=turned, phase="turning", since_s=t_s)
+        if hold.giving_up:
+            return GapHold(phase="given_up")
         return replace(
             hold, way=GoalEstimate((0.0, 0.0, 0.0), odometry), phase="yielded", since_s=t_s
         )
     if hold.phase == "yielded":
-        other = find_gap_way(points, goal, odometry, params, robot)
+        other = find_gap_way(points, goal, odometry, params, robot, hold.given_up_at)
         if other is not None:
             return replace(hold, way=other, phase="going", since_s=t_s)
         return replace(hold, since_s=since) if t_s - since < params.gap_wait_s else GapHold()
     if way.pose[0] <= 0.0 or math.hypot(way.pose[0], way.pose[1]) < params.pose_handoff_m:
-        return next_leg(hold, t_s, points, odometry, goal, params, robot)
+        return next_leg(hold, t_s, points, odometry, goal, params, robot, laser)
     if hold.phase == "going" and t_s - since > params.gap_lookahead_m / params.gap_speed_mps:
-        return GapHold()  # longer than the slowest leg takes: the guard holds the base
+        # longer than the slowest leg takes: the guard holds the base short of a face
+        return backing_off(hold, t_s, odometry, params, giving_up=True)
     waited = hold.waited_s + (t_s - since if hold.phase == "waiting" else 0.0)
-    blocking = on_way(way, points, goal, params, robot, hold.leg)
+    blocking = in_the_way(hold, way, points, goal, laser, params, robot, hold.leg)
     if len(blocking) == 0:
         if hold.phase == "going":
             return replace(hold, since_s=since)
-        return replace(hold, phase="going", since_s=t_s, waited_s=waited)
+        return replace(hold, phase="going", since_s=t_s, waited_s=waited, nearest_m=None)
+    now_m = nearest_m(blocking)
     if hold.phase == "going":
-        other = find_gap_way(points, goal, odometry, params, robot)
+        other = find_gap_way(points, goal, odometry, params, robot, hold.given_up_at)
         if other is not None:
             return replace(hold, way=other, since_s=t_s, leg=1, waited_s=0.0)
-        return replace(hold, phase="waiting", since_s=t_s)
-    if waited < params.gap_patience * params.gap_wait_s:
-        return replace(hold, since_s=since)
-    if hold.leg == 2 or (hold.leg == 1 and moved_in(blocking, hold, laser, params, robot)):
+        return replace(hold, phase="waiting", since_s=t_s, nearest_m=now_m)
+    came_m = now_m if hold.nearest_m is None else min(hold.nearest_m, now_m)
+    if waited < patience_s(hold, params):
+        return replace(hold, since_s=since, nearest_m=came_m)
+    if now_m > came_m + params.gap_recede_m and waited < params.gap_wait_s:
+        return replace(hold, since_s=since, nearest_m=came_m)  # it yields: wait on
+    moved = hold.leg != 2 and moved_in(blocking, hold, laser, params, robot)
+    if hold.leg == 2 or (hold.leg == 1 and moved):
         return backing_off(hold, t_s, odometry, params)
-    return GapHold()  # past the gap, or before it what did not move there: the spiral's way
+    if not moved:  # what did not move there: out of where the way ended, then the spiral
+        return backing_off(hold, t_s, odometry, params, giving_up=True)
+    return GapHold()  # past the gap, the other robot: IBVS, or the spiral's entry
 
 
 def next_leg(
@@ -330,6 +480,7 @@ def next_leg(
     goal: tuple[float, float],
     params: MixerParams,
     robot: Robot,
+    laser: LaserSight | None = None,
 ) -> GapHold:
     """At the end of the hold's leg: from the gap's middle on along the second leg, ``gap_beyond_m``
     (clear when the way was found: the far side of the gap, where the tag may still be hidden
@@ -343,10 +494,16 @@ def next_leg(
         x, y, heading = 0.0, 0.0, math.atan2(goal[1], goal[0])
     end = (x + params.gap_beyond_m * math.cos(heading), y + params.gap_beyond_m * math.sin(heading))
     step = GoalEstimate((*end, heading), odometry)
-    clear = len(on_way(step, points, goal, params, robot, hold.leg + 1)) == 0
+    leg = hold.leg + 1 if hold.leg < 3 else 3
+    blocking = in_the_way(hold, step, points, goal, laser, params, robot, leg)
+    clear = len(blocking) == 0
     if hold.leg == 1:
         return replace(hold, way=step, phase="going" if clear else "waiting", since_s=t_s, leg=2)
-    return GapHold() if clear else replace(hold, way=step, phase="waiting", since_s=t_s, leg=3)
+    if clear:
+        return GapHold()
+    return replace(
+        hold, way=step, phase="waiting", since_s=t_s, leg=3, nearest_m=nearest_m(blocking)
+    )
 
 
 def gap_command(hold: GapHold, params: MixerParams) -> tuple[float, float]:
@@ -362,4 +519,7 @@ def gap_command(hold: GapHold, params: MixerParams) -> tuple[float, float]:
         v = max(v, params.gap_speed_mps * math.cos(alpha))
     if hold.phase == "backing" and abs(alpha) > math.radians(params.gap_back_turn_deg):
         v = 0.0  # round on the spot first: an arc would swing the body into the gap's side
+        stepped_m = params.gap_retreat_m - math.hypot(hold.way.pose[0], hold.way.pose[1])
+        if math.cos(alpha) < 0 and stepped_m < params.gap_step_back_m:
+            v = -params.gap_speed_mps  # straight back first, so the other robot sees it yield
     return v, omega

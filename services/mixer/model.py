@@ -106,6 +106,10 @@ class MixerParams:
     gap_cell_m: Positive
     gap_moved_m: Positive
     gap_seen_spread_deg: Degrees
+    gap_step_back_m: NonNegative
+    gap_recede_m: Positive
+    gap_beside_m: NonNegative
+    gap_tabu_m: NonNegative
     corridor_margin_m: NonNegative
     guard: bool
     guard_margin_m: NonNegative
@@ -229,7 +233,8 @@ class CircleTrack:
 class GapHold:
     """The gap's way held between ticks (``take_the_gap``, services/mixer/gap.py): the
     waypoint the base drives to (None: no way held), the phase (``going``, ``waiting``,
-    ``backing``, ``turning`` or ``yielded``: :func:`services.mixer.gap.held`), since when the
+    ``backing``, ``turning``, ``yielded`` or, with no way, ``given_up``:
+    :func:`services.mixer.gap.held`), since when the
     phase has lasted (s), which leg the waypoint ends (1 the gap's middle, 2
     the second leg's end beyond it, 3 a step on towards the goal past the gap), how long
     the base has waited on this way before (s: a way on the edge of clear comes and goes),
@@ -243,6 +248,10 @@ class GapHold:
     waited_s: float = 0.0
     seen: LaserSight | None = field(default=None, compare=False)
     seen_from: GoalEstimate | None = None
+    giving_up: bool = False  # backing out of a way given up for what did not move there
+    yields: int = 0  # the back-offs of this hold so far
+    given_up_at: tuple[GoalEstimate, ...] = ()  # where ways were given up: none through again
+    nearest_m: float | None = None  # waiting: the nearest the block has come (m)
 
     @property
     def standing(self) -> bool:

@@ -19,6 +19,8 @@ from services.mixer.gap import (
     held,
     legs_clear,
     patience_of,
+    patience_s,
+    remembered,
     taken,
 )
 from services.mixer.guard import scan_points
@@ -119,7 +121,10 @@ def test_a_way_is_given_up_for_another_then_waited_on_then_yielded() -> None:
     assert backing.phase == "backing"
     assert backing.way.pose == pytest.approx((-DEFAULT.gap_retreat_m, 0.0, math.pi))
     v, omega = gap_command(backing, DEFAULT)
-    assert v == 0.0 and omega != 0.0  # round on the spot first
+    assert v == -DEFAULT.gap_speed_mps and omega != 0.0  # a step back as it turns round
+    stepped = replace(backing, way=GoalEstimate((-0.8, 0.0, math.pi), START))
+    v, omega = gap_command(stepped, DEFAULT)
+    assert v == 0.0 and omega != 0.0  # then round on the spot
     there = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "backing", 5.0)
     turning = held(there, 6.0, robot_in_gap, START, goal, DEFAULT, ROBOT)
     assert turning.phase == "turning"
@@ -139,7 +144,8 @@ def test_before_the_gap_the_base_yields_only_to_what_moved_onto_the_way() -> Non
     2 m to the left, behind a cabinet), for a table's top over legs that stood (the laser
     sees under the top), for what only the fused scan has (the depth's memory of a robot gone
     on), and with no laser scan. Backing off and coming back before a table's top kept a
-    robot of seed 211 from its goal for the whole run."""
+    robot of seed 211 from its goal for the whole run; ending the way where it stood wedged
+    one of seed 137 at a table's corner, so the base backs out of it first."""
     goal = (4.5, 0.0)
     shapes = doorway(1.0)
     way = find_gap_way(points_of(shapes), goal, START, DEFAULT, ROBOT)
@@ -168,14 +174,52 @@ def test_before_the_gap_the_base_yields_only_to_what_moved_onto_the_way() -> Non
         waiting = held(hold, 0.1, points, START, goal, DEFAULT, ROBOT, now)
         assert waiting.phase == "waiting", name
         later = held(waiting, 0.1 + patience, points, START, goal, DEFAULT, ROBOT, now)
-        after[name] = later.phase if later.way is not None else None
+        assert later.phase == "backing", name
+        after[name] = later.giving_up
     assert after == {
-        "came": "backing",
-        "hidden": None,
-        "table": None,
-        "remembered": None,
-        "no scan": None,
+        "came": False,
+        "hidden": True,
+        "table": True,
+        "remembered": True,
+        "no scan": True,
     }
+
+
+def test_a_gap_given_up_is_backed_out_of_and_not_sought_again_before_the_spiral() -> None:
+    """Backing out of a way given up for what stood there: round, gap_retreat_m back, round
+    again, then no way held and none sought: the entry due before the same doorway goes to
+    the spiral, which clears the mark."""
+    clear = points_of(doorway(1.0))
+    goal = (4.5, 0.0)
+    backed = GapHold(GoalEstimate((0.0, 0.0, 0.0), START), "backing", 5.0, giving_up=True)
+    turning = held(backed, 6.0, clear, START, goal, DEFAULT, ROBOT)
+    assert turning.phase == "turning" and turning.giving_up
+    round_ = replace(turning, way=GoalEstimate((0.0, 0.0, 0.0), START))
+    given_up = held(round_, 7.0, clear, START, goal, DEFAULT, ROBOT)
+    assert (given_up.way, given_up.phase) == (None, "given_up")
+    assert held(given_up, 60.0, clear, START, goal, DEFAULT, ROBOT) == given_up
+    points = points_of(doorway(1.0, x_m=1.0))
+    seen = features_from(0.0, 0.0, 0.0, 0.0)
+    tick = inputs(0.0, center=(0.75, 0.6), n=1, features=seen, visible=True, points=points)
+    tick = replace(tick, odometry=START)
+    new, out = step(MixerState(gap=given_up), tick, GAP, GOAL, ROBOT)
+    assert out.controller == "spiral" and new.gap == GapHold()
+    _, out = step(MixerState(), tick, GAP, GOAL, ROBOT)
+    assert out.controller == "gap"
+
+
+def test_a_back_off_the_guard_holds_is_given_up_after_as_long_as_a_leg() -> None:
+    """Backing out towards a return that came behind the base: the guard holds it short of
+    the retreat's point; after as long as a leg may take it yields (or gives the gap up) where
+    it stands instead of standing there for good."""
+    far = GapHold(GoalEstimate((-1.0, 0.0, math.pi), START), "backing", 0.0)
+    bound = DEFAULT.gap_lookahead_m / DEFAULT.gap_speed_mps
+    clear = points_of(doorway(1.0))
+    goal = (4.5, 0.0)
+    assert held(far, bound, clear, START, goal, DEFAULT, ROBOT).phase == "backing"
+    assert held(far, bound + 0.01, clear, START, goal, DEFAULT, ROBOT).phase == "yielded"
+    giving_up = replace(far, giving_up=True)
+    assert held(giving_up, bound + 0.01, clear, START, goal, DEFAULT, ROBOT).phase == "given_up"
 
 
 def test_at_the_gaps_middle_the_way_goes_on_along_its_second_leg() -> None:
@@ -213,7 +257,8 @@ def test_an_entry_due_before_a_doorway_drives_through_it_instead() -> None:
 def test_past_the_gap_a_return_on_the_way_to_the_goal_is_waited_on_then_left_to_ibvs() -> None:
     """At the second leg's end with no gap ahead: a return within gap_beyond_m on the straight
     way to the goal (the other robot backing off) is waited on for the patience, no longer;
-    with the way clear the hold ends at once (IBVS drives on)."""
+    with the way clear the hold ends at once (IBVS drives on). What stood there when the hold
+    began (a table's top the depth shows late) is backed out of, and the gap given up."""
     goal = (3.0, 0.0)
     end = replace(taken(GoalEstimate((0.0, 0.0, 0.0), START), 0.0, sight([]), START), leg=2)
     assert held(end, 1.0, np.zeros((0, 2)), START, goal, DEFAULT, ROBOT).way is None
@@ -224,6 +269,10 @@ def test_past_the_gap_a_return_on_the_way_to_the_goal_is_waited_on_then_left_to_
     patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
     assert held(waiting, 1.0 + patience - 0.01, other, START, goal, DEFAULT, ROBOT, now).standing
     assert held(waiting, 1.0 + patience, other, START, goal, DEFAULT, ROBOT, now).way is None
+    stood = replace(end, seen=now)  # there when the hold began: furniture, backed out of
+    waiting = held(stood, 1.0, other, START, goal, DEFAULT, ROBOT, now)
+    out_of_it = held(waiting, 1.0 + patience, other, START, goal, DEFAULT, ROBOT, now)
+    assert (out_of_it.phase, out_of_it.giving_up) == ("backing", True)
 
 
 def test_a_way_on_the_edge_of_clear_counts_every_wait_towards_the_patience() -> None:
@@ -247,11 +296,124 @@ def test_a_way_on_the_edge_of_clear_counts_every_wait_towards_the_patience() -> 
 
 def test_a_leg_that_takes_longer_than_the_slowest_drive_is_given_up() -> None:
     """The guard can hold the base short of a waypoint (a face it drove too near): a leg
-    driven for longer than gap_lookahead_m at gap_speed_mps ends, and IBVS or the spiral takes
-    over."""
+    driven for longer than gap_lookahead_m at gap_speed_mps is given up, backed out of first
+    (seed 137's room_011: the spiral entered there, 0.07 m from a table's corner, wedged)."""
     clear = points_of(doorway(1.0))
     way = find_gap_way(clear, (4.5, 0.0), START, DEFAULT, ROBOT)
     bound = DEFAULT.gap_lookahead_m / DEFAULT.gap_speed_mps
     hold = GapHold(way, "going", 0.0)
     assert held(hold, bound, clear, START, (4.5, 0.0), DEFAULT, ROBOT).way is not None
-    assert held(hold, bound + 0.01, clear, START, (4.5, 0.0), DEFAULT, ROBOT).way is None
+    out_of_it = held(hold, bound + 0.01, clear, START, (4.5, 0.0), DEFAULT, ROBOT)
+    assert (out_of_it.phase, out_of_it.giving_up) == ("backing", True)
+
+
+def test_a_block_that_recedes_at_the_end_of_the_patience_is_waited_on() -> None:
+    """Two robots facing each other at a gap: the first to yield steps back as it turns; the
+    other, whose patience ends a moment later, sees its block recede and waits on (to
+    gap_wait_s) instead of yielding too; one that comes no nearer nor goes is yielded to."""
+    goal = (4.5, 0.0)
+    shapes = doorway(1.0)
+    hold = taken(
+        find_gap_way(points_of(shapes), goal, START, DEFAULT, ROBOT), 0.0, sight(shapes), START
+    )
+    near = [*shapes, box((2.6, 0.0), (0.3, 0.3))]
+    gone_back = [*shapes, box((2.7, 0.0), (0.3, 0.3))]
+    waiting = held(hold, 0.0, points_of(near), START, goal, DEFAULT, ROBOT, sight(near))
+    assert waiting.phase == "waiting"
+    patience = DEFAULT.gap_patience * DEFAULT.gap_wait_s
+    later = held(
+        waiting, patience, points_of(gone_back), START, goal, DEFAULT, ROBOT, sight(gone_back)
+    )
+    assert later.phase == "waiting"
+    assert (
+        held(
+            later,
+            DEFAULT.gap_wait_s,
+            points_of(gone_back),
+            START,
+            goal,
+            DEFAULT,
+            ROBOT,
+            sight(gone_back),
+        ).phase
+        == "backing"
+    )
+    stands = held(waiting, patience, points_of(near), START, goal, DEFAULT, ROBOT, sight(near))
+    assert stands.phase == "backing"
+
+
+def test_the_patience_is_drawn_again_after_each_back_off() -> None:
+    """Two robots that yielded together and came back together do not wait alike again."""
+    hold = GapHold(GoalEstimate((1.0, 0.0, 0.0), START), "waiting", 0.0)
+    first = patience_s(hold, DEFAULT)
+    assert first == DEFAULT.gap_patience * DEFAULT.gap_wait_s
+    again = patience_s(replace(hold, yields=1), DEFAULT)
+    other = patience_s(replace(hold, yields=1), replace(DEFAULT, gap_patience=0.42))
+    assert again != first and again != other
+    assert patience_s(replace(hold, yields=1), DEFAULT) == again  # the same at every run
+
+
+def test_past_the_gap_the_other_robot_beside_the_way_is_waited_on() -> None:
+    """At the second leg's end: another robot 0.5 m beside the straight way on (it came there
+    since the hold began) is waited on, where the spiral's entry would take this one round it;
+    furniture there as the hold began is not."""
+    goal = (3.0, 0.0)
+    end = replace(taken(GoalEstimate((0.0, 0.0, 0.0), START), 0.0, sight([]), START), leg=2)
+    beside = [box((0.8, -0.55), (0.3, 0.3))]
+    other, now = points_of(beside), sight(beside)
+    assert (
+        held(end, 1.0, other, START, goal, replace(DEFAULT, gap_beside_m=0.0), ROBOT, now).way
+        is None
+    )
+    waiting = held(end, 1.0, other, START, goal, DEFAULT, ROBOT, now)
+    assert (waiting.phase, waiting.leg) == ("waiting", 3)
+    furniture = replace(end, seen=now)
+    assert held(furniture, 1.0, other, START, goal, DEFAULT, ROBOT, now).way is None
+
+
+def test_where_a_way_was_given_up_no_way_goes_again() -> None:
+    """Giving a way up records where the base stood; the search then finds no way whose legs
+    pass near that place (the doorway's only gap, 0.5 m short of it), and the memory
+    outlives the spiral."""
+    clear = points_of(doorway(1.0))
+    goal = (4.5, 0.0)
+    way = find_gap_way(clear, goal, START, DEFAULT, ROBOT)
+    assert way is not None
+    hold = replace(taken(way, 0.0, sight(doorway(1.0)), START), since_s=0.0)
+    bound = DEFAULT.gap_lookahead_m / DEFAULT.gap_speed_mps
+    out_of_it = held(hold, bound + 0.01, clear, START, goal, DEFAULT, ROBOT)
+    assert out_of_it.giving_up
+    assert [g.pose for g in out_of_it.given_up_at] == [(0.0, 0.0, 0.0)]
+    stuck = (GoalEstimate((1.5, 0.0, 0.0), START),)
+    assert find_gap_way(clear, goal, START, DEFAULT, ROBOT, stuck) is None
+    aside = (GoalEstimate((1.5, 1.5, 0.0), START),)  # beside the way, not on it
+    assert find_gap_way(clear, goal, START, DEFAULT, ROBOT, aside) is not None
+    past = (GoalEstimate((3.5, 0.2, 0.0), START),)  # past the second leg's end, 0.5 m on
+    assert find_gap_way(clear, goal, START, DEFAULT, ROBOT, past) is None
+    points = points_of(doorway(1.0, x_m=1.0))
+    seen = features_from(0.0, 0.0, 0.0, 0.0)
+    tick = inputs(0.0, center=(0.75, 0.6), n=1, features=seen, visible=True, points=points)
+    tick = replace(tick, odometry=START)
+    remembered = GapHold(given_up_at=(GoalEstimate((0.5, 0.0, 0.0), START),))
+    new, out = step(MixerState(gap=remembered), tick, GAP, GOAL, ROBOT)
+    assert out.controller == "spiral" and new.gap.given_up_at == remembered.given_up_at
+    lost = replace(tick, features=None, tag_visible=False)  # no goal pose while the tag is lost
+    new, _ = step(MixerState(gap=remembered), lost, GAP, GOAL, ROBOT)
+    assert new.gap.given_up_at == remembered.given_up_at
+
+
+def test_the_places_given_up_are_carried_at_every_tick_and_forgotten_far_off() -> None:
+    """A place 2 m ahead: after 1 m forward it lies 1 m ahead; after a quarter turn on the
+    spot, to the side; carried in steps, as the mixer does every tick, spiral or not (one
+    reading's difference over a long drive is no arc of it). One beyond twice the lookahead
+    is dropped."""
+    a = 1.0 / ROBOT.wheel_radius_m
+    places = (GoalEstimate((2.0, 0.0, 0.0), START),)
+    ahead = remembered(places, Odometry(a / 2, a / 2), DEFAULT, ROBOT)
+    ahead = remembered(ahead, Odometry(a, a), DEFAULT, ROBOT)
+    assert ahead[0].pose[:2] == pytest.approx((1.0, 0.0))
+    quarter = math.pi / 2 * ROBOT.wheel_separation_m / 2 / ROBOT.wheel_radius_m
+    side = remembered(ahead, Odometry(a - quarter, a + quarter), DEFAULT, ROBOT)
+    assert side[0].pose[:2] == pytest.approx((0.0, -1.0), abs=1e-9)
+    far = (GoalEstimate((2.0 * DEFAULT.gap_lookahead_m + 0.1, 0.0, 0.0), START),)
+    assert remembered(far, START, DEFAULT, ROBOT) == ()
