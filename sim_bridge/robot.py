@@ -22,7 +22,10 @@ ROBOT_GROUP = 3
 excluded from the laser's rays."""
 
 FLOOR_BIT = 1
-"""Collision bit of the floor: wheels and casters touch it, the footprint body does not."""
+"""Collision bit of the floor: wheels and casters touch it, the footprint body does not. They
+have it as their affinity only (contype 0), so no wheel touches another robot's: a wheel's
+sphere reaches 0.30 m from the base centre at its axle, outside the 0.27 m footprint, and two
+robots passing 0.05 m apart counted as a collision of their wheels (four_crossing 05)."""
 BODY_BIT = 2
 """Collision bit of the footprint body and of the obstacles: an obstacle touches the footprint
 body only, which encloses the robot (wheels and casters touch the floor only)."""
@@ -85,7 +88,7 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
              (a cylinder's rim makes two, 4 cm apart, which scrub when the base turns). -->
         <geom type="sphere" size="{_n(r)}" mass="{_n(params.wheel_mass_kg)}"
               friction="{_n(params.wheel_friction)} 0.005 0.0001" solref="{stiff}"
-              contype="{FLOOR_BIT}" conaffinity="{FLOOR_BIT}" rgba="0.1 0.1 0.1 1"/>
+              contype="0" conaffinity="{FLOOR_BIT}" rgba="0.1 0.1 0.1 1"/>
         <default class="wheel_visual">
           <geom type="cylinder" size="{_n(r, params.wheel_width_m / 2)}" zaxis="0 1 0" mass="0"
                 contype="0" conaffinity="0"/>
@@ -98,7 +101,7 @@ def robot_xml(robot: Robot, params: SimParams) -> str:
              caster_timeconst_s: softer than the wheels, so the wheels carry the weight -->
         <geom type="sphere" size="{_n(params.caster_radius_m)}" condim="1" priority="1"
               solref="{_n(params.caster_timeconst_s, 1.0)}"
-              contype="{FLOOR_BIT}" conaffinity="{FLOOR_BIT}" rgba="0.2 0.2 0.2 1"/>
+              contype="0" conaffinity="{FLOOR_BIT}" rgba="0.2 0.2 0.2 1"/>
       </default>
       <default class="head">
         <joint type="hinge"/>

@@ -161,3 +161,24 @@ def test_two_robots_meeting_collide_in_both_truths(sim_params) -> None:
         assert "west/base_footprint" in east.contacts
         assert west.clearance_m == 0.0 and east.clearance_m == 0.0
         assert min(clearances[:-5]) > 0.0  # it was clear, then closed in
+
+
+def test_two_robots_side_by_side_touch_only_with_their_footprints(sim_params) -> None:
+    """The wheels touch the floor only: two robots side by side 0.58 m apart (their wheels'
+    spheres, 0.30 m out at the axle, overlap; their 0.27 m footprints do not) are no
+    collision; 0.50 m apart their footprints touch."""
+    contacts = {}
+    for apart in (0.58, 0.50):
+        data = swap_data()
+        data["robots"][0]["pose"] = [-2.2, 0.0, 0.0]
+        data["robots"][1]["pose"] = [-2.2, -apart, 0.0]
+        scenario = parse_scenario(data, "swap.toml")
+        with Simulation(scenario, load_robot(), sim_params, camera=False) as sim:
+            touched: set[str] = set()
+            for _ in range(20):
+                sim.advance()
+                west, east = (t.truth for t in sim.sample_all())
+                touched |= set(west.contacts)
+            contacts[apart] = (touched, abs(east.pose[1] + apart) < 1e-3)
+    assert contacts[0.58] == (set(), True)  # untouched, and not pushed aside
+    assert "east/base_footprint" in contacts[0.50][0]
