@@ -326,14 +326,14 @@ def backing_off(
     hold: GapHold, t_s: float, odometry: Odometry, params: MixerParams, giving_up: bool = False
 ) -> GapHold:
     """The base yields: ``gap_retreat_m`` back the way it came, facing away first; or, when
-    ``giving_up`` the gap for what stood on its way, backs out of where the way ended, as
-    far towards where the hold began (the way it came, curved as it was)."""
+    ``giving_up`` the gap for what stood on its way, backs out of where the way ended to
+    where it drove ``gap_retreat_m`` before (its trail: the way it came, curved as it was; a
+    straight line to where the hold began cut a sphere's bulge in seed 263's room_022)."""
     back = GoalEstimate((-params.gap_retreat_m, 0.0, math.pi), odometry)
-    if giving_up and hold.seen_from is not None:
-        x, y, _ = hold.seen_from.pose
-        towards = math.atan2(y, x)
-        far = min(params.gap_retreat_m, math.hypot(x, y))
-        back = GoalEstimate((far * math.cos(towards), far * math.sin(towards), towards), odometry)
+    if giving_up and hold.trail:
+        x, y, _ = hold.trail[0].pose
+        if math.hypot(x, y) >= params.pose_handoff_m:
+            back = GoalEstimate((x, y, math.atan2(y, x)), odometry)
     return replace(
         hold,
         way=back,
@@ -360,11 +360,25 @@ def held(
     """The way held at this tick (:func:`phase_of`), with the places where ways were given up
     so far: no way is taken through one again (``gap_tabu_m``; seed 137's room_011 came back
     round the tables to the same pocket), each kept while within twice ``gap_lookahead_m``."""
-    new = phase_of(hold, t_s, points, odometry, goal, params, robot, laser)
+    trail = hold.trail if hold.way is None else trailed(hold.trail, odometry, params, robot)
+    new = phase_of(replace(hold, trail=trail), t_s, points, odometry, goal, params, robot, laser)
     memory = remembered(hold.given_up_at, odometry, params, robot)
     if new.giving_up and not hold.giving_up:
         memory = (*memory, GoalEstimate((0.0, 0.0, 0.0), odometry))
     return replace(new, given_up_at=memory)
+
+
+def trailed(
+    trail: tuple[GoalEstimate, ...], odometry: Odometry, params: MixerParams, robot: Robot
+) -> tuple[GoalEstimate, ...]:
+    """Where the base has driven on the hold, carried to this tick: a point every
+    ``gap_trail_step_m``, the last ``gap_retreat_m`` of the way, the oldest first."""
+    here = GoalEstimate((0.0, 0.0, 0.0), odometry)
+    trail = tuple(carried(p, odometry, robot) for p in trail)
+    if not trail or math.hypot(*trail[-1].pose[:2]) >= params.gap_trail_step_m:
+        trail = (*trail, here)
+    keep = math.ceil(params.gap_retreat_m / params.gap_trail_step_m) + 1
+    return trail[-keep:]
 
 
 def remembered(

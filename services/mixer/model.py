@@ -110,6 +110,7 @@ class MixerParams:
     gap_recede_m: Positive
     gap_beside_m: NonNegative
     gap_tabu_m: NonNegative
+    gap_trail_step_m: Positive
     corridor_margin_m: NonNegative
     guard: bool
     guard_margin_m: NonNegative
@@ -251,6 +252,7 @@ class GapHold:
     giving_up: bool = False  # backing out of a way given up for what did not move there
     yields: int = 0  # the back-offs of this hold so far
     given_up_at: tuple[GoalEstimate, ...] = ()  # where ways were given up: none through again
+    trail: tuple[GoalEstimate, ...] = ()  # where the base drove on the hold, the last metre
     nearest_m: float | None = None  # waiting: the nearest the block has come (m)
 
     @property

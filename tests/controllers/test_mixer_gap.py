@@ -417,3 +417,33 @@ def test_the_places_given_up_are_carried_at_every_tick_and_forgotten_far_off() -
     assert side[0].pose[:2] == pytest.approx((0.0, -1.0), abs=1e-9)
     far = (GoalEstimate((2.0 * DEFAULT.gap_lookahead_m + 0.1, 0.0, 0.0), START),)
     assert remembered(far, START, DEFAULT, ROBOT) == ()
+
+
+def test_a_way_given_up_is_backed_out_of_along_the_trail_it_came_by() -> None:
+    """0.5 m ahead, a quarter turn left on the spot, 0.8 m on, then the guard holds the base
+    for as long as a leg: the back-out's point is where the base drove a metre of the way
+    before, behind it and to its left, not straight back."""
+    r, half = ROBOT.wheel_radius_m, ROBOT.wheel_separation_m / 2
+    wheels = [0.0, 0.0]
+    hold = GapHold(GoalEstimate((0.5, 5.0, math.pi / 2), START), "going", 0.0)  # ahead after
+    clear = np.zeros((0, 2))
+    goal = (0.5, 6.0)
+
+    def drive(forward_m: float, turn_rad: float, t_s: float) -> GapHold:
+        wheels[0] += (forward_m - turn_rad * half) / r
+        wheels[1] += (forward_m + turn_rad * half) / r
+        return held(hold, t_s, clear, Odometry(*wheels), goal, DEFAULT, ROBOT)
+
+    for i in range(10):
+        hold = drive(0.05, 0.0, 0.1 * i)
+    hold = drive(0.0, math.pi / 2, 1.0)
+    for i in range(16):
+        hold = drive(0.05, 0.0, 1.1 + 0.1 * i)
+    assert len(hold.trail) == math.ceil(DEFAULT.gap_retreat_m / DEFAULT.gap_trail_step_m) + 1
+    bound = DEFAULT.gap_lookahead_m / DEFAULT.gap_speed_mps
+    late = hold.since_s + bound + 0.01
+    out_of_it = held(hold, late, clear, Odometry(*wheels), goal, DEFAULT, ROBOT)
+    assert out_of_it.giving_up
+    x, y, heading = out_of_it.way.pose
+    assert math.hypot(x + 0.8, y - 0.2) < 0.15
+    assert heading == pytest.approx(math.atan2(y, x))
