@@ -367,7 +367,7 @@ def held_gap(
     hold = GapHold(given_up_at=memory)
     if state.state not in SPIRAL_STATES:
         hold = held(
-            state.gap,
+            replace(state.gap, given_up_at=memory),
             inputs.t_s,
             inputs.points,
             inputs.odometry,

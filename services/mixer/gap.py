@@ -358,11 +358,12 @@ def held(
     laser: LaserSight | None = None,
 ) -> GapHold:
     """The way held at this tick (:func:`phase_of`), with the places where ways were given up
-    so far: no way is taken through one again (``gap_tabu_m``; seed 137's room_011 came back
-    round the tables to the same pocket), each kept while within twice ``gap_lookahead_m``."""
+    so far (``hold.given_up_at``, carried to this tick by the caller: :func:`remembered`) and
+    this one if it is given up now: no way is taken through one again (``gap_tabu_m``; seed
+    137's room_011 came back round the tables to the same pocket)."""
     trail = hold.trail if hold.way is None else trailed(hold.trail, odometry, params, robot)
     new = phase_of(replace(hold, trail=trail), t_s, points, odometry, goal, params, robot, laser)
-    memory = remembered(hold.given_up_at, odometry, params, robot)
+    memory = hold.given_up_at
     if new.giving_up and not hold.giving_up:
         memory = (*memory, GoalEstimate((0.0, 0.0, 0.0), odometry))
     return replace(new, given_up_at=memory)
