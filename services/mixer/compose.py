@@ -43,7 +43,7 @@ from services.mixer.criteria import (
 )
 from services.mixer.entry import near_enough, obstacle_closing, out_of_the_way, stands_still
 from services.mixer.fresh_features import fresh_ibvs_command
-from services.mixer.gap import find_gap_way, gap_command, held, remembered, taken
+from services.mixer.gap import find_gap_way, gap_command, held, remembered, taken, trailed
 from services.mixer.guard import guarded
 from services.mixer.leave import (
     leave_the_turn,
@@ -240,7 +240,8 @@ def step(
         on,
         through_gap,
     )
-    hold = gap[0] if machine not in SPIRAL_STATES else GapHold(given_up_at=gap[0].given_up_at)
+    kept = GapHold(given_up_at=gap[0].given_up_at, trail=gap[0].trail)
+    hold = gap[0] if machine not in SPIRAL_STATES else kept
     clear_since = turn_since = None
     if "leave_when_clear" in on:
         machine, clear_since = leave_when_clear(machine, state, inputs, params)
@@ -361,13 +362,14 @@ def held_gap(
     if "take_the_gap" not in on or inputs.odometry is None:
         return [GapHold(given_up_at=state.gap.given_up_at)], None
     memory = remembered(state.gap.given_up_at, inputs.odometry, params, robot)
+    trail = trailed(state.gap.trail, inputs.odometry, params, robot)
     if goal_pose is None:
-        return [GapHold(given_up_at=memory)], None  # no way without a goal
+        return [GapHold(given_up_at=memory, trail=trail)], None  # no way without a goal
     goal_xy = goal_pose.pose[:2]
-    hold = GapHold(given_up_at=memory)
+    hold = GapHold(given_up_at=memory, trail=trail)
     if state.state not in SPIRAL_STATES:
         hold = held(
-            replace(state.gap, given_up_at=memory),
+            replace(state.gap, given_up_at=memory, trail=trail),
             inputs.t_s,
             inputs.points,
             inputs.odometry,
@@ -382,7 +384,7 @@ def held_gap(
         if gap[0].way is None and gap[0].phase != "given_up":
             avoid = gap[0].given_up_at
             way = find_gap_way(inputs.points, goal_xy, inputs.odometry, params, robot, avoid)
-            gap[0] = taken(way, inputs.t_s, inputs.laser, inputs.odometry, avoid)
+            gap[0] = taken(way, inputs.t_s, inputs.laser, inputs.odometry, avoid, gap[0].trail)
         return gap[0].way is not None
 
     return gap, through_gap

@@ -306,12 +306,13 @@ def taken(
     laser: LaserSight | None,
     odometry: Odometry,
     given_up_at: tuple[GoalEstimate, ...] = (),
+    trail: tuple[GoalEstimate, ...] = (),
 ) -> GapHold:
     """A hold begun at this tick on ``way`` (None: no hold), with the laser's scan of this
-    tick, by which it judges what comes onto its ways after (:func:`moved_in`), and the gaps
-    given up before."""
+    tick, by which it judges what comes onto its ways after (:func:`moved_in`), the gaps
+    given up before and the base's trail so far."""
     if way is None:
-        return GapHold(given_up_at=given_up_at)
+        return GapHold(given_up_at=given_up_at, trail=trail)
     return GapHold(
         way,
         "going",
@@ -319,6 +320,7 @@ def taken(
         seen=laser,
         seen_from=GoalEstimate((0.0, 0.0, 0.0), odometry),
         given_up_at=given_up_at,
+        trail=trail,
     )
 
 
@@ -360,20 +362,22 @@ def held(
     """The way held at this tick (:func:`phase_of`), with the places where ways were given up
     so far (``hold.given_up_at``, carried to this tick by the caller: :func:`remembered`) and
     this one if it is given up now: no way is taken through one again (``gap_tabu_m``; seed
-    137's room_011 came back round the tables to the same pocket)."""
-    trail = hold.trail if hold.way is None else trailed(hold.trail, odometry, params, robot)
-    new = phase_of(replace(hold, trail=trail), t_s, points, odometry, goal, params, robot, laser)
+    137's room_011 came back round the tables to the same pocket); and the base's trail
+    (``hold.trail``, brought to this tick by the caller: :func:`trailed`)."""
+    new = phase_of(hold, t_s, points, odometry, goal, params, robot, laser)
     memory = hold.given_up_at
     if new.giving_up and not hold.giving_up:
         memory = (*memory, GoalEstimate((0.0, 0.0, 0.0), odometry))
-    return replace(new, given_up_at=memory)
+    return replace(new, given_up_at=memory, trail=hold.trail)
 
 
 def trailed(
     trail: tuple[GoalEstimate, ...], odometry: Odometry, params: MixerParams, robot: Robot
 ) -> tuple[GoalEstimate, ...]:
-    """Where the base has driven on the hold, carried to this tick: a point every
-    ``gap_trail_step_m``, the last ``gap_retreat_m`` of the way, the oldest first."""
+    """Where the base has driven, carried to this tick: a point every ``gap_trail_step_m``,
+    the last ``gap_retreat_m`` of the way, the oldest first. Kept every tick, in the spiral
+    too, not only on a hold: a way given up 0.2 m after it was taken backed out only those
+    0.2 m (seed 263's room_019, then lost the tag)."""
     here = GoalEstimate((0.0, 0.0, 0.0), odometry)
     trail = tuple(carried(p, odometry, robot) for p in trail)
     if not trail or math.hypot(*trail[-1].pose[:2]) >= params.gap_trail_step_m:

@@ -252,7 +252,7 @@ class GapHold:
     giving_up: bool = False  # backing out of a way given up for what did not move there
     yields: int = 0  # the back-offs of this hold so far
     given_up_at: tuple[GoalEstimate, ...] = ()  # where ways were given up: none through again
-    trail: tuple[GoalEstimate, ...] = ()  # where the base drove on the hold, the last metre
+    trail: tuple[GoalEstimate, ...] = ()  # where the base drove, the last metre (every tick)
     nearest_m: float | None = None  # waiting: the nearest the block has come (m)
 
     @property

@@ -22,6 +22,7 @@ from services.mixer.gap import (
     patience_s,
     remembered,
     taken,
+    trailed,
 )
 from services.mixer.guard import scan_points
 from services.mixer.model import GapHold, LaserSight, MixerState
@@ -203,7 +204,7 @@ def test_a_gap_given_up_is_backed_out_of_and_not_sought_again_before_the_spiral(
     tick = inputs(0.0, center=(0.75, 0.6), n=1, features=seen, visible=True, points=points)
     tick = replace(tick, odometry=START)
     new, out = step(MixerState(gap=given_up), tick, GAP, GOAL, ROBOT)
-    assert out.controller == "spiral" and new.gap == GapHold()
+    assert out.controller == "spiral" and new.gap == GapHold(trail=new.gap.trail)
     _, out = step(MixerState(), tick, GAP, GOAL, ROBOT)
     assert out.controller == "gap"
 
@@ -432,7 +433,8 @@ def test_a_way_given_up_is_backed_out_of_along_the_trail_it_came_by() -> None:
     def drive(forward_m: float, turn_rad: float, t_s: float) -> GapHold:
         wheels[0] += (forward_m - turn_rad * half) / r
         wheels[1] += (forward_m + turn_rad * half) / r
-        return held(hold, t_s, clear, Odometry(*wheels), goal, DEFAULT, ROBOT)
+        trail = trailed(hold.trail, Odometry(*wheels), DEFAULT, ROBOT)  # compose's, every tick
+        return held(replace(hold, trail=trail), t_s, clear, Odometry(*wheels), goal, DEFAULT, ROBOT)
 
     for i in range(10):
         hold = drive(0.05, 0.0, 0.1 * i)
@@ -447,3 +449,28 @@ def test_a_way_given_up_is_backed_out_of_along_the_trail_it_came_by() -> None:
     x, y, heading = out_of_it.way.pose
     assert math.hypot(x + 0.8, y - 0.2) < 0.15
     assert heading == pytest.approx(math.atan2(y, x))
+
+
+def test_the_trail_is_kept_before_a_way_is_taken_and_goes_with_it() -> None:
+    """The mixer keeps the base's trail every tick, with no way held and in the spiral: a way
+    taken 0.2 m after the base last turned backs out a metre, not those 0.2 m (seed 263's
+    room_019 backed out 0.23 m, the length of its hold, then lost the tag)."""
+    step_rad = 0.11 / ROBOT.wheel_radius_m  # a little over gap_trail_step_m a tick
+    state = MixerState()
+    for i in range(15):
+        tick = replace(inputs(0.1 * i), odometry=Odometry(i * step_rad, i * step_rad))
+        state, _ = step(state, tick, GAP, GOAL, ROBOT)
+        assert state.gap.way is None
+    keep = math.ceil(DEFAULT.gap_retreat_m / DEFAULT.gap_trail_step_m) + 1
+    assert len(state.gap.trail) == keep
+    assert state.gap.trail[0].pose[0] == pytest.approx(-DEFAULT.gap_retreat_m, abs=0.15)
+    spiral_state = replace(state, state=2)
+    tick = replace(inputs(1.5), odometry=Odometry(15 * step_rad, 15 * step_rad))
+    spiral_state, _ = step(spiral_state, tick, GAP, GOAL, ROBOT)
+    assert spiral_state.gap.trail[-1].pose[0] == pytest.approx(0.0, abs=1e-9)
+    assert len(spiral_state.gap.trail) == keep
+    way = GoalEstimate((1.0, 0.0, 0.0), START)
+    hold = taken(way, 1.5, None, START, trail=state.gap.trail)
+    assert hold.trail == state.gap.trail
+    off, _ = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
+    assert off.gap.trail == ()
