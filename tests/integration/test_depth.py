@@ -8,13 +8,11 @@ that are all a laser 0.10 m above the floor shows.
   without touching it. The
   run is cut once the robot is past the table (its back edge at x = 4.0 m, reached at 24.8 s).
 - `table_beside_start` (hard room 12 of seed 1): the robot starts 0.46 m from a table, beside
-  it, its head on the tag, among other tables; the camera never sees their tops. Both runs are
-  without the depth, to show the leg tops alone. With the leg tops off the body meets a top:
-  the one beside the start, along which the spiral took it (at 6.3 s), before the default
-  profile took gaps; since, the gap's way between the legs, under the top of another (at
-  7.5 s). With them (the default) the tops' edges stand in the scan, the gap's way, the guard
-  and the spiral keep off them, and nothing is touched. The run is cut at 15 s, long after
-  that contact."""
+  it, its head on the tag, and the spiral takes it along the table; the camera never sees the
+  top. Both runs are without the depth, to show the leg tops alone. With the leg tops off the
+  body meets the top (at 6.3 s); with them (the default) the top's edges stand in the scan,
+  the guard and the spiral keep off them, and nothing is touched. The run is cut at 15 s, long
+  after that contact."""
 
 from __future__ import annotations
 
@@ -34,7 +32,7 @@ TABLE_BACK_EDGE_X_M = 4.0
 PAST_THE_TABLE_S = 30.0
 BESIDE_START = str(CATALOGUE_DIR / "extra" / "table_beside_start.toml")
 ALONG_THE_TABLE_S = 15.0
-TABLE_TOP = "_table_top"  # the sim names each table's top obstacleN_table_top
+BESIDE_START_TOP = "obstacle1_table_top"
 # The leg tops' pair of runs without the depth (on by default), so that they show the tops alone.
 PREDICTION_NO_DEPTH = ["mixer.criterion=prediction", "sim.depth_camera=false"]
 
@@ -74,7 +72,7 @@ def test_without_leg_tops_the_robot_drives_into_the_top_beside_it(tmp_path, name
     overrides = [*PREDICTION_NO_DEPTH, "laser_processing.leg_tops=false"]
     result, _ = run(tmp_path, namespace, BESIDE_START, overrides, ALONG_THE_TABLE_S)
     assert result["outcome"] == "collision", result
-    assert result["contacts"] and all(c.endswith(TABLE_TOP) for c in result["contacts"]), result
+    assert result["contacts"] == [BESIDE_START_TOP], result
 
 
 def test_with_leg_tops_the_robot_keeps_off_the_top_beside_it(tmp_path, namespace) -> None:
