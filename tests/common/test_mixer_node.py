@@ -167,11 +167,8 @@ def mixer(router, namespace, client) -> Iterator[Callable[[str], Mixer]]:
         session.close()
 
 
-EVERY_INPUT = (*mixer_node.INPUTS, "scan")  # the laser's own scan: take_the_gap's (default)
-
-
 def publish_tick(
-    m: Mixer, stamp_ns: int, topics: tuple[str, ...] = EVERY_INPUT, clock: bool = True
+    m: Mixer, stamp_ns: int, topics: tuple[str, ...] = mixer_node.INPUTS, clock: bool = True
 ) -> None:
     """The clock at ``stamp_ns`` (unless ``clock`` is false), then the inputs of ``topics``."""
     if clock:
@@ -274,19 +271,19 @@ def test_with_take_the_gap_the_mixer_reads_the_lasers_own_scan_and_stops_without
     mixer,
 ) -> None:
     """The gap behaviour tells a robot come into a gap by the laser's own scan (not fused):
-    with it on (the default profile), a mixer that gets every other input but not that scan is
-    stale, as for any stage that died, and fresh once it comes."""
+    with it on, a mixer that gets every other input but not that scan is stale, as for any
+    stage that died, and fresh once it comes."""
     late_ns = NS_PER_S  # past input_timeout_s: what has not come by now is stale
-    gap = mixer("realtime")
-    publish_tick(gap, late_ns, topics=mixer_node.INPUTS)
+    gap = mixer("realtime", "take_the_gap=true")
+    publish_tick(gap, late_ns)
     assert gap.heard.until(status_at(late_ns, lambda c: c == "stale"))
     after_ns = late_ns + PERIOD_NS
-    publish_tick(gap, after_ns)
+    publish_tick(gap, after_ns, topics=(*mixer_node.INPUTS, "scan"))
     assert gap.heard.until(status_at(after_ns, lambda c: c != "stale"))
 
 
 def test_without_take_the_gap_the_lasers_own_scan_is_not_an_input(mixer) -> None:
-    plain = mixer("realtime", "take_the_gap=false")
+    plain = mixer("realtime")
     late_ns = NS_PER_S
-    publish_tick(plain, late_ns, topics=mixer_node.INPUTS)
+    publish_tick(plain, late_ns)
     assert plain.heard.until(status_at(late_ns, lambda c: c != "stale"))

@@ -13,15 +13,18 @@ from services.mixer.model import PARAMS_FILE, MixerParams
 ROBOT = load_robot()
 THESIS_VALUES = params.read_toml(PARAMS_FILE)["profile"]["thesis"]
 NAMES = [b.name for b in BEHAVIOURS]
+CANDIDATES = {"take_the_gap": {"take_the_gap": True}}  # off in both profiles for now
 TOGETHER = ("leave_aligned_deg", "leave_near_m")  # either leaves for the goal: one behaviour
 GROUPS = [TOGETHER] + [(name,) for name in sorted(THESIS_VALUES) if name not in TOGETHER]
 
 
-def test_the_thesis_profile_selects_no_behaviour_and_the_default_every_one() -> None:
+def test_the_thesis_profile_selects_no_behaviour_and_the_default_every_one_but_candidates() -> None:
     thesis = params.load(MixerParams, PARAMS_FILE, profile="thesis")
     default = params.load(MixerParams, PARAMS_FILE)
     assert active_behaviours(thesis, ROBOT) == ()
-    assert active_behaviours(default, ROBOT) == tuple(NAMES)
+    assert active_behaviours(default, ROBOT) == tuple(n for n in NAMES if n not in CANDIDATES)
+    for name, on in CANDIDATES.items():
+        assert name in active_behaviours(params.load(MixerParams, PARAMS_FILE, on), ROBOT)
     assert len(set(NAMES)) == len(NAMES)
     # without the robot's geometry only the behaviours that need none run
     assert active_behaviours(default, None) == tuple(

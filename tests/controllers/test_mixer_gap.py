@@ -36,8 +36,7 @@ from tests.controllers.test_mixer_remedies import (
 )
 from tests.laser_processing.scans import Circle, Laser, box, scan
 
-GAP = DEFAULT  # the default profile takes the gap
-OFF = replace(DEFAULT, take_the_gap=False)  # the default profile without the behaviour
+GAP = replace(DEFAULT, take_the_gap=True)  # a candidate, off in the default profile for now
 LASER = Laser.of(ROBOT)
 START = Odometry(0.0, 0.0)
 
@@ -240,8 +239,8 @@ def test_two_robots_draw_different_patience_the_same_at_every_run() -> None:
 
 def test_an_entry_due_before_a_doorway_drives_through_it_instead() -> None:
     """IBVS drives at a doorway 2 m ahead; the fixed criterion's entry is due (O_s 0.75 m
-    off); with take_the_gap (the default profile) the entry is refused and the base drives to
-    the gap's middle; without it, and in the thesis profile, the base enters the spiral."""
+    off); with take_the_gap the entry is refused and the base drives to the gap's middle; the
+    default profile (the behaviour off) and the thesis' enter the spiral."""
     points = points_of(doorway(1.0, x_m=1.0))
     seen = features_from(0.0, 0.0, 0.0, 0.0)  # the tag at (4, 1), its goal pose beyond
     tick = inputs(0.0, center=(0.75, 0.6), n=1, features=seen, visible=True, points=points)
@@ -252,8 +251,8 @@ def test_an_entry_due_before_a_doorway_drives_through_it_instead() -> None:
     assert out.v > 0
     _, thesis = step(MixerState(), tick, THESIS, GOAL, ROBOT)
     assert thesis.controller == "spiral"
-    _, off = step(MixerState(), tick, OFF, GOAL, ROBOT)
-    assert off.controller == "spiral"
+    _, default = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
+    assert default.controller == "spiral"
 
 
 def test_past_the_gap_a_return_on_the_way_to_the_goal_is_waited_on_then_left_to_ibvs() -> None:
@@ -473,5 +472,5 @@ def test_the_trail_is_kept_before_a_way_is_taken_and_goes_with_it() -> None:
     way = GoalEstimate((1.0, 0.0, 0.0), START)
     hold = taken(way, 1.5, None, START, trail=state.gap.trail)
     assert hold.trail == state.gap.trail
-    off, _ = step(MixerState(), tick, OFF, GOAL, ROBOT)
+    off, _ = step(MixerState(), tick, DEFAULT, GOAL, ROBOT)
     assert off.gap.trail == ()

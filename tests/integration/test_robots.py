@@ -40,6 +40,7 @@ def test_two_robots_swap_sides_through_the_doorway_and_both_arrive(
         namespace=namespace,
         progress=False,
         report=False,
+        overrides=["mixer.take_the_gap=true"],  # the gap behaviour, a candidate, off by default
     )
     scene = run_scenario(config)
     assert scene["error"] is None, scene["error"]
