@@ -240,8 +240,7 @@ def step(
         on,
         through_gap,
     )
-    kept = GapHold(given_up_at=gap[0].given_up_at, trail=gap[0].trail)
-    hold = gap[0] if machine not in SPIRAL_STATES else kept
+    hold = gap[0] if machine not in SPIRAL_STATES else gap[0].without_way()
     clear_since = turn_since = None
     if "leave_when_clear" in on:
         machine, clear_since = leave_when_clear(machine, state, inputs, params)
@@ -363,13 +362,14 @@ def held_gap(
         return [GapHold(given_up_at=state.gap.given_up_at)], None
     memory = remembered(state.gap.given_up_at, inputs.odometry, params, robot)
     trail = trailed(state.gap.trail, inputs.odometry, params, robot)
+    now = replace(state.gap, given_up_at=memory, trail=trail)
     if goal_pose is None:
-        return [GapHold(given_up_at=memory, trail=trail)], None  # no way without a goal
+        return [now.without_way()], None  # no way without a goal
     goal_xy = goal_pose.pose[:2]
-    hold = GapHold(given_up_at=memory, trail=trail)
+    hold = now.without_way()
     if state.state not in SPIRAL_STATES:
         hold = held(
-            replace(state.gap, given_up_at=memory, trail=trail),
+            now,
             inputs.t_s,
             inputs.points,
             inputs.odometry,

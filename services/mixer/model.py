@@ -255,6 +255,10 @@ class GapHold:
     trail: tuple[GoalEstimate, ...] = ()  # where the base drove, the last metre (every tick)
     nearest_m: float | None = None  # waiting: the nearest the block has come (m)
 
+    def without_way(self) -> GapHold:
+        """What outlasts a way: the places given up and the base's trail."""
+        return GapHold(given_up_at=self.given_up_at, trail=self.trail)
+
     @property
     def standing(self) -> bool:
         """Waiting on a blocked way, or yielded and waiting for one."""
